@@ -1,0 +1,265 @@
+"""Argument checks shared by the public entry points.
+
+Every check raises at the public boundary with a message naming the argument, what was
+expected and what was received (the style of scipy's ``vonmises_fisher``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "as_finite_array",
+    "as_square_matrix",
+    "as_symmetric_matrix",
+    "as_psd_matrix",
+    "as_unit_vectors",
+    "as_shape",
+    "as_forgetting",
+    "SYMMETRY_RTOL",
+    "UNIT_NORM_TOL",
+]
+
+#: Relative tolerance (w.r.t. the largest absolute entry) for a matrix to count as symmetric.
+SYMMETRY_RTOL = 1e-10
+#: Absolute tolerance on ``| |x| - 1 |`` for a point to count as on the unit sphere.
+UNIT_NORM_TOL = 1e-6
+
+
+def as_finite_array(x: ArrayLike, name: str, *, ndim: int | None = None) -> np.ndarray:
+    """Return ``x`` as a float64 array, raising if it is non-finite or of the wrong rank.
+
+    Parameters
+    ----------
+    x : array_like
+        Input.
+    name : str
+        Argument name used in error messages.
+    ndim : int, optional
+        Required number of dimensions.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float64 array.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is not numeric, has non-finite entries or the wrong number of dimensions.
+    """
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"`{name}` must be a real numeric array; got {type(x).__name__}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"`{name}` must have {ndim} dimension(s); got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(
+            f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is "
+            f"{arr[tuple(bad)]!r}"
+        )
+    return arr
+
+
+def as_square_matrix(a: ArrayLike, name: str, *, min_dim: int = 1) -> np.ndarray:
+    """Return ``a`` as a finite square float64 matrix of size at least ``min_dim``.
+
+    Parameters
+    ----------
+    a : array_like
+        Input matrix.
+    name : str
+        Argument name used in error messages.
+    min_dim : int, optional
+        Smallest allowed size.
+
+    Returns
+    -------
+    numpy.ndarray
+        Array of shape ``(d, d)``.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not a finite square matrix of size at least ``min_dim``.
+    """
+    arr = as_finite_array(a, name, ndim=2)
+    if arr.shape[0] != arr.shape[1]:
+        raise ValueError(f"`{name}` must be a square matrix; got shape {arr.shape}")
+    if arr.shape[0] < min_dim:
+        raise ValueError(f"`{name}` must be at least {min_dim} x {min_dim}; got shape {arr.shape}")
+    return arr
+
+
+def as_symmetric_matrix(a: ArrayLike, name: str, *, min_dim: int = 1) -> np.ndarray:
+    """Return ``a`` symmetrised, after checking that it is symmetric within tolerance.
+
+    The tolerance is ``SYMMETRY_RTOL`` times the largest absolute entry.
+
+    Parameters
+    ----------
+    a : array_like
+        Input matrix.
+    name : str
+        Argument name used in error messages.
+    min_dim : int, optional
+        Smallest allowed size.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(a + a.T) / 2``.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not square, finite and symmetric.
+    """
+    arr = as_square_matrix(a, name, min_dim=min_dim)
+    scale = float(np.max(np.abs(arr))) if arr.size else 0.0
+    asym = float(np.max(np.abs(arr - arr.T))) if arr.size else 0.0
+    if asym > SYMMETRY_RTOL * max(scale, np.finfo(float).tiny):
+        raise ValueError(
+            f"`{name}` must be symmetric; largest |a_ij - a_ji| is {asym:.3g} "
+            f"(largest entry {scale:.3g})"
+        )
+    return 0.5 * (arr + arr.T)
+
+
+def as_psd_matrix(
+    a: ArrayLike, name: str, *, strict: bool = False, rtol: float = 1e-10
+) -> np.ndarray:
+    """Return a symmetric positive (semi-)definite matrix, or raise.
+
+    Parameters
+    ----------
+    a : array_like
+        Input matrix.
+    name : str
+        Argument name used in error messages.
+    strict : bool, optional
+        Require positive definiteness instead of semi-definiteness.
+    rtol : float, optional
+        Eigenvalues down to ``-rtol * max|eig|`` count as zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetrised matrix.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not symmetric or has an eigenvalue below the tolerance.
+    """
+    arr = as_symmetric_matrix(a, name)
+    eig = np.linalg.eigvalsh(arr)
+    tol = rtol * max(float(np.max(np.abs(eig))), np.finfo(float).tiny)
+    if strict and eig[0] <= tol:
+        raise ValueError(f"`{name}` must be positive definite; smallest eigenvalue is {eig[0]:.3g}")
+    if eig[0] < -tol:
+        raise ValueError(
+            f"`{name}` must be positive semi-definite; smallest eigenvalue is {eig[0]:.3g}"
+        )
+    return arr
+
+
+def as_unit_vectors(x: ArrayLike, name: str, dim: int, *, tol: float = UNIT_NORM_TOL) -> np.ndarray:
+    """Return points of the unit sphere in R^dim with shape ``(..., dim)``, or raise.
+
+    Parameters
+    ----------
+    x : array_like
+        Points, last axis of length ``dim``.
+    name : str
+        Argument name used in error messages.
+    dim : int
+        Ambient dimension.
+    tol : float, optional
+        Allowed deviation of the Euclidean norm from 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float64 array of shape ``(..., dim)``.
+
+    Raises
+    ------
+    ValueError
+        If the last axis is not of length ``dim``, an entry is non-finite, or a norm
+        differs from 1 by more than ``tol``.
+    """
+    arr = as_finite_array(x, name)
+    if arr.ndim == 0 or arr.shape[-1] != dim:
+        raise ValueError(f"`{name}` must have shape (..., {dim}); got shape {arr.shape}")
+    norms = np.linalg.norm(arr, axis=-1)
+    dev = np.abs(norms - 1.0)
+    if dev.size and float(np.max(dev)) > tol:
+        idx = np.unravel_index(int(np.argmax(dev)), dev.shape)
+        raise ValueError(
+            f"`{name}` must hold unit vectors (|x| = 1 within {tol:g}); the vector at index "
+            f"{tuple(int(i) for i in idx)} has norm {norms[idx]:.12g}"
+        )
+    return arr
+
+
+def as_shape(shape: int | tuple[int, ...], name: str = "shape") -> tuple[int, ...]:
+    """Return a sample shape as a tuple of non-negative ints, or raise.
+
+    Parameters
+    ----------
+    shape : int or tuple of int
+        Requested sample shape.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    tuple of int
+        The shape.
+
+    Raises
+    ------
+    ValueError
+        If an entry is negative or not an integer.
+    """
+    if isinstance(shape, (int, np.integer)):
+        shape = (int(shape),)
+    try:
+        out = tuple(int(s) for s in shape)
+    except TypeError as exc:
+        raise ValueError(f"`{name}` must be an int or a tuple of ints; got {shape!r}") from exc
+    if any(int(s) != s for s in shape):
+        raise ValueError(f"`{name}` must contain integers; got {shape!r}")
+    if any(s < 0 for s in out):
+        raise ValueError(f"`{name}` must contain non-negative sizes; got {out}")
+    return out
+
+
+def as_forgetting(forgetting: float, name: str = "forgetting") -> float:
+    """Return a forgetting factor in (0, 1], or raise.
+
+    Parameters
+    ----------
+    forgetting : float
+        Forgetting factor lambda.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    float
+        The forgetting factor.
+
+    Raises
+    ------
+    ValueError
+        If it is not a finite number in (0, 1].
+    """
+    lam = float(forgetting)
+    if not np.isfinite(lam) or not (0.0 < lam <= 1.0):
+        raise ValueError(f"`{name}` must lie in (0, 1]; got {forgetting!r}")
+    return lam

@@ -1,0 +1,1 @@
+"""Special functions: the Bingham normaliser (and, later, the Faddeeva function)."""

@@ -1,0 +1,428 @@
+r"""Normalising constant of the Bingham distribution and its derivatives.
+
+All functions take the eigenvalues ``lam`` (shape ``(..., d)``, any order) of the
+parameter matrix ``A`` of the density ``exp(x' A x)`` on the unit sphere ``S^(d-1)`` with
+respect to the surface measure, so that
+
+.. math:: c(\lambda) = \int_{S^{d-1}} \exp\Big(\sum_i \lambda_i x_i^2\Big)\, dS(x),
+          \qquad c(0) = |S^{d-1}| = 2\pi^{d/2} / \Gamma(d/2).
+
+Methods and accuracy (absolute error of :math:`\log c`, measured against mpmath in
+``tests/special/test_normalizer.py``):
+
+``bessel`` (d = 2 only)
+    Closed form :math:`c = 2\pi e^{(\lambda_1+\lambda_2)/2} I_0(|\lambda_1-\lambda_2|/2)`,
+    evaluated with the exponentially scaled Bessel function ``scipy.special.ive``.
+    Near machine precision for any finite eigenvalues.
+``contour`` (any d, exact)
+    Numerical inversion of the Laplace transform of a weighted sum of chi-squares
+    (Kume & Wood 2005 representation) on Weideman's optimised Talbot contour.
+    About 1e-13 for d <= 10 and eigenvalue spreads from 0 to 1e8 and beyond; repeated
+    eigenvalues need no special treatment.
+``saddlepoint1``, ``saddlepoint2``, ``saddlepoint3``
+    Kume & Wood's (2005) first, second and third order saddle-point approximations.
+    Fast, approximate; bounds of their error are documented in
+    :func:`log_normalizer_saddlepoint`.
+``mc``
+    Monte Carlo over uniform points of the sphere, with its standard error
+    (:func:`log_normalizer_mc`); only useful as a check at low concentration.
+
+Notes
+-----
+Why the contour method. Shifting the eigenvalues, :math:`\lambda'_i = \sigma - \lambda_i
+> 0`, gives :math:`c(\lambda) = e^{\sigma} c(-\lambda')` and, with independent
+:math:`Z_i \sim N(0, 1/(2\lambda'_i))` and :math:`R = |Z|^2`,
+
+.. math:: c(-\lambda') = 2\pi^{d/2} \prod_i \lambda_i'^{-1/2} f_R(1),
+          \qquad f_R(1) = \frac{1}{2\pi i}\int_{\mathcal C} e^{z}
+          \prod_i (1 + z/\lambda'_i)^{-1/2}\, dz.
+
+The shift is chosen so that :math:`E[R] = \sum_i 1/(2\lambda'_i) = 1`, i.e. the
+saddle point of the inversion integral sits at :math:`z = 0`. Then every singularity
+(branch point :math:`-\lambda'_i`) lies in :math:`(-\infty, -1/2]` and the spread of
+:math:`R` is bounded (:math:`\operatorname{Var} R \le 2`) **whatever the
+concentrations**: very large concentrations only move branch points far to the left
+where they have no influence. The integrand is therefore uniformly well scaled, and
+the trapezoidal rule on Weideman's (2006) optimised Talbot contour converges
+geometrically (about :math:`e^{-1.36 N}` for ``N`` nodes) with bounded cancellation.
+``N = 28`` (14 evaluations by conjugate symmetry) reaches round-off (more nodes
+only add cancellation: measured 2e-14 at N = 28, 1e-12 at N = 40). Derivatives with
+respect to the eigenvalues are obtained by differentiating the integrand on the same
+nodes, so the gradient (the second moments) and Hessian come at almost no extra cost.
+Alternatives considered: the holonomic gradient method needs an ODE integration whose
+stiffness grows with the concentration; 1-D integral representations exist only for
+d <= 4 (they are used as independent references in the tests).
+
+References
+----------
+.. [1] A. Kume and A. T. A. Wood, "Saddlepoint approximations for the Bingham and
+   Fisher-Bingham normalising constants", Biometrika 92(2), 465-476, 2005.
+.. [2] J. A. C. Weideman, "Optimizing Talbot's contours for the inversion of the
+   Laplace transform", SIAM J. Numer. Anal. 44(6), 2342-2362, 2006.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import special
+
+__all__ = [
+    "log_sphere_area",
+    "log_normalizer",
+    "log_normalizer_bessel",
+    "log_normalizer_contour",
+    "log_normalizer_saddlepoint",
+    "log_normalizer_mc",
+    "grad_log_normalizer",
+    "hess_log_normalizer",
+    "METHODS",
+]
+
+METHODS = ("auto", "bessel", "contour", "saddlepoint1", "saddlepoint2", "saddlepoint3", "mc")
+
+# Weideman (2006) optimised Talbot contour z(th) = N (A th cot(B th) + C + i D th).
+_TALBOT_A, _TALBOT_B, _TALBOT_C, _TALBOT_D = 0.5017, 0.6407, -0.6122, 0.2645
+_N_NODES = 28
+
+
+def _talbot_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes ``z_k`` and weights ``w_k`` with ``f(1) ~ sum Im(w_k e^z_k F(z_k))``."""
+    th = (2 * np.arange(n // 2) + 1) * np.pi / n  # midpoints on (0, pi)
+    bt = _TALBOT_B * th
+    cot = np.cos(bt) / np.sin(bt)
+    z = n * (_TALBOT_A * th * cot + _TALBOT_C + 1j * _TALBOT_D * th)
+    dz = n * (_TALBOT_A * (cot - bt / np.sin(bt) ** 2) + 1j * _TALBOT_D)
+    w = (2.0 / n) * np.exp(z) * dz
+    return z, w
+
+
+_Z, _W = _talbot_nodes(_N_NODES)
+
+
+def log_sphere_area(d: int) -> float:
+    """Return ``log |S^(d-1)|``, the log surface area of the unit sphere in R^d.
+
+    Parameters
+    ----------
+    d : int
+        Ambient dimension.
+
+    Returns
+    -------
+    float
+        ``log(2 pi^(d/2) / Gamma(d/2))``.
+    """
+    return math.log(2.0) + 0.5 * d * math.log(math.pi) - math.lgamma(0.5 * d)
+
+
+def _prepare(lam: ArrayLike) -> np.ndarray:
+    arr = np.asarray(lam, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] < 2:
+        raise ValueError(f"`lam` must have shape (..., d) with d >= 2; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("`lam` must be finite")
+    return arr
+
+
+def _shifted(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``sigma`` (shape ``(...)``) and ``lp = sigma - lam > 0`` with sum 1/(2 lp) = 1."""
+    top = lam.max(axis=-1)
+    kappa = top[..., None] - lam  # >= 0, min 0
+    # g(s) = sum 1/(2(kappa+s)) - 1 is convex decreasing with g(1/2) >= 0: Newton from
+    # s = 1/2 increases monotonically to the root, which lies in [1/2, d/2].
+    s = np.full(top.shape, 0.5)
+    for _ in range(60):
+        inv = 1.0 / (kappa + s[..., None])
+        g = 0.5 * inv.sum(axis=-1) - 1.0
+        dg = -0.5 * (inv * inv).sum(axis=-1)
+        step = g / dg
+        s = s - step
+        if np.all(np.abs(step) <= 1e-15 * s):
+            break
+    return top + s, kappa + s[..., None]
+
+
+def _contour_terms(lp: np.ndarray, order: int):
+    """Integrals of e^z F(z) times 1, h_i, and h_i h_j + delta_ij h'_i on the contour.
+
+    Returns ``f`` (shape ``(...)``), ``fi`` (``(..., d)``) and ``fij`` (``(..., d, d)``,
+    only for ``order >= 2``), where ``F(z) = prod (1 + z/lp_i)^(-1/2)`` and
+    ``h_i = dlog F / dlp_i = z / (2 lp_i (lp_i + z))``.
+    """
+    z = _Z  # (K,)
+    zl = z[:, None] / lp[..., None, :]  # (..., K, d)
+    log_f = -0.5 * np.log1p(zl).sum(axis=-1)  # (..., K)
+    g = _W * np.exp(log_f)  # (..., K)
+    f = np.imag(g.sum(axis=-1))
+    if order == 0:
+        return f, None, None
+    h = zl / (2.0 * (lp[..., None, :] + z[:, None]))  # (..., K, d)
+    fi = np.imag(np.einsum("...k,...ki->...i", g, h))
+    if order == 1:
+        return f, fi, None
+    dh = -zl * (2.0 * lp[..., None, :] + z[:, None]) / (
+        2.0 * lp[..., None, :] * (lp[..., None, :] + z[:, None]) ** 2
+    )
+    fij = np.einsum("...k,...ki,...kj->...ij", g, h, h)
+    diag = np.einsum("...k,...ki->...i", g, dh)
+    fij = np.imag(fij)
+    idx = np.arange(lp.shape[-1])
+    fij[..., idx, idx] += np.imag(diag)
+    return f, fi, fij
+
+
+def log_normalizer_contour(lam: ArrayLike) -> np.ndarray | float:
+    r"""Exact ``log c`` by Laplace inversion on a Talbot contour (any d).
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``; batched over leading axes.
+
+    Returns
+    -------
+    float or numpy.ndarray, shape (...)
+        :math:`\log c(\lambda)`.
+
+    Notes
+    -----
+    See the module docstring for the derivation and measured accuracy (about 1e-13).
+    """
+    lam = _prepare(lam)
+    d = lam.shape[-1]
+    sigma, lp = _shifted(lam)
+    f, _, _ = _contour_terms(lp, 0)
+    out = (
+        sigma
+        + math.log(2.0)
+        + 0.5 * d * math.log(math.pi)
+        - 0.5 * np.log(lp).sum(axis=-1)
+        + np.log(f)
+    )
+    return out[()] if out.ndim == 0 else out
+
+
+def log_normalizer_bessel(lam: ArrayLike) -> np.ndarray | float:
+    r"""Closed-form ``log c`` for d = 2 through the scaled modified Bessel function.
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., 2)
+        Eigenvalues of ``A``.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        :math:`\log 2\pi + (\lambda_1+\lambda_2)/2 + \log I_0(a)`, :math:`a =
+        |\lambda_1-\lambda_2|/2`, computed as ``log(ive(0, a)) + a`` (no overflow).
+
+    Raises
+    ------
+    ValueError
+        If the last axis is not of length 2.
+    """
+    lam = _prepare(lam)
+    if lam.shape[-1] != 2:
+        raise ValueError(f"the Bessel closed form needs d = 2; got d = {lam.shape[-1]}")
+    a = 0.5 * np.abs(lam[..., 0] - lam[..., 1])
+    out = math.log(2 * math.pi) + 0.5 * (lam[..., 0] + lam[..., 1]) + np.log(special.ive(0, a)) + a
+    return out[()] if np.ndim(out) == 0 else out
+
+
+def _grad_bessel(lam: np.ndarray) -> np.ndarray:
+    diff = lam[..., 0] - lam[..., 1]
+    a = 0.5 * np.abs(diff)
+    r = special.ive(1, a) / special.ive(0, a)
+    half = 0.5 * np.sign(diff) * r
+    return np.stack([0.5 + half, 0.5 - half], axis=-1)
+
+
+def _saddle_cumulants(lp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    inv = 1.0 / lp
+    k2 = 0.5 * (inv**2).sum(axis=-1)
+    k3 = (inv**3).sum(axis=-1)
+    k4 = 3.0 * (inv**4).sum(axis=-1)
+    return k2, k3, k4
+
+
+def log_normalizer_saddlepoint(lam: ArrayLike, order: int = 3) -> np.ndarray | float:
+    r"""Kume-Wood saddle-point approximation of ``log c`` (first, second or third order).
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``.
+    order : {1, 2, 3}, optional
+        ``1``: :math:`\hat c_1`; ``2``: :math:`\hat c_1 (1 + T)`; ``3``:
+        :math:`\hat c_1 e^{T}`, with :math:`T = \hat\rho_4/8 - 5\hat\rho_3^2/24`.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Approximate :math:`\log c`.
+
+    Raises
+    ------
+    ValueError
+        If ``order`` is not 1, 2 or 3.
+
+    Notes
+    -----
+    With the shift used by :func:`log_normalizer_contour` the saddle point is
+    :math:`\hat t = 0`, and with :math:`K^{(j)} = \tfrac{(j-1)!}{2}\sum\lambda_i'^{-j}`,
+    :math:`\hat c_1 = e^{\sigma}\, 2^{1/2}\pi^{(d-1)/2} K''^{-1/2} \prod\lambda_i'^{-1/2}`.
+    Measured maximum absolute error of :math:`\log c` over d = 2..10 and concentrations
+    0..1e8 (tests/special/test_normalizer.py): order 1 below 0.16, order 2 below 0.02,
+    order 3 below 0.02. The error is largest when one direction dominates (the
+    distribution of ``R`` then approaches a scaled chi-square with one degree of freedom,
+    for which the saddle-point approximation has a fixed relative error) and vanishes
+    as ``d -> inf`` at low concentration.
+
+    References
+    ----------
+    .. [1] A. Kume and A. T. A. Wood, Biometrika 92(2), 465-476, 2005.
+    """
+    if order not in (1, 2, 3):
+        raise ValueError(f"`order` must be 1, 2 or 3; got {order!r}")
+    lam = _prepare(lam)
+    d = lam.shape[-1]
+    sigma, lp = _shifted(lam)
+    k2, k3, k4 = _saddle_cumulants(lp)
+    out = (
+        sigma
+        + 0.5 * math.log(2.0)
+        + 0.5 * (d - 1) * math.log(math.pi)
+        - 0.5 * np.log(k2)
+        - 0.5 * np.log(lp).sum(axis=-1)
+    )
+    if order > 1:
+        t = k4 / (8.0 * k2**2) - 5.0 * k3**2 / (24.0 * k2**3)
+        out = out + (np.log1p(t) if order == 2 else t)
+    return out[()] if out.ndim == 0 else out
+
+
+def log_normalizer_mc(
+    lam: ArrayLike, n: int = 100_000, *, rng: np.random.Generator | int | None = None
+) -> tuple[float, float]:
+    """Monte Carlo estimate of ``log c`` from uniform points of the sphere.
+
+    Parameters
+    ----------
+    lam : array_like, shape (d,)
+        Eigenvalues of ``A``.
+    n : int, optional
+        Number of uniform points.
+    rng : numpy.random.Generator or int, optional
+        Random generator or seed.
+
+    Returns
+    -------
+    estimate : float
+        ``log |S| + log mean exp(x' diag(lam) x)``.
+    se : float
+        Delta-method standard error of the estimate.
+
+    Raises
+    ------
+    ValueError
+        If ``n < 2``.
+    """
+    lam = _prepare(lam)
+    if lam.ndim != 1:
+        raise ValueError(f"`lam` must be 1-D for Monte Carlo; got shape {lam.shape}")
+    if int(n) < 2:
+        raise ValueError(f"`n` must be at least 2; got {n!r}")
+    rng = np.random.default_rng(rng)
+    d = lam.shape[0]
+    x = rng.standard_normal((int(n), d))
+    q = (x * x) @ lam / np.einsum("ij,ij->i", x, x)
+    qmax = q.max()
+    w = np.exp(q - qmax)
+    mean = w.mean()
+    est = log_sphere_area(d) + qmax + math.log(mean)
+    se = float(w.std(ddof=1) / (math.sqrt(n) * mean))
+    return float(est), se
+
+
+def log_normalizer(lam: ArrayLike, *, method: str = "auto") -> np.ndarray | float:
+    r"""Return ``log c(lam)`` by the chosen method.
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``.
+    method : str, optional
+        ``"auto"`` (``"bessel"`` for d = 2, else ``"contour"``), ``"bessel"``,
+        ``"contour"``, ``"saddlepoint1"``, ``"saddlepoint2"``, ``"saddlepoint3"``.
+        Monte Carlo has its own function, :func:`log_normalizer_mc`.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        :math:`\\log c`.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method.
+    """
+    lam = _prepare(lam)
+    if method == "auto":
+        method = "bessel" if lam.shape[-1] == 2 else "contour"
+    if method == "bessel":
+        return log_normalizer_bessel(lam)
+    if method == "contour":
+        return log_normalizer_contour(lam)
+    if method.startswith("saddlepoint") and method[-1:] in "123" and len(method) == 12:
+        return log_normalizer_saddlepoint(lam, order=int(method[-1]))
+    raise ValueError(
+        f"`method` must be one of {[m for m in METHODS if m != 'mc']}; got {method!r}"
+    )
+
+
+def grad_log_normalizer(lam: ArrayLike) -> np.ndarray:
+    r"""Gradient of ``log c`` with respect to each eigenvalue: :math:`E[x_i^2]`.
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., d)
+        :math:`\partial \log c / \partial\lambda_i = E[x_i^2]` in the eigenbasis; the
+        entries sum to one. Bessel closed form for d = 2, contour method otherwise
+        (same accuracy as the log normaliser).
+    """
+    lam = _prepare(lam)
+    if lam.shape[-1] == 2:
+        return _grad_bessel(lam)
+    _, lp = _shifted(lam)
+    f, fi, _ = _contour_terms(lp, 1)
+    return 0.5 / lp - fi / f[..., None]
+
+
+def hess_log_normalizer(lam: ArrayLike) -> np.ndarray:
+    r"""Hessian of ``log c`` with respect to the eigenvalues: :math:`\mathrm{Cov}(x_i^2, x_j^2)`.
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., d, d)
+        Symmetric positive semi-definite matrix; rows sum to zero (up to round-off).
+    """
+    lam = _prepare(lam)
+    _, lp = _shifted(lam)
+    f, fi, fij = _contour_terms(lp, 2)
+    h = fij / f[..., None, None] - fi[..., :, None] * fi[..., None, :] / (f**2)[..., None, None]
+    idx = np.arange(lp.shape[-1])
+    h[..., idx, idx] += 0.5 / lp**2
+    return 0.5 * (h + np.swapaxes(h, -1, -2))
