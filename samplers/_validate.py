@@ -1,0 +1,337 @@
+"""Argument checks for the public entry points of :mod:`samplers`.
+
+Each check raises a :class:`ValueError` or :class:`TypeError` whose message names the
+argument, what was expected and what was received. Kept separate from
+``bingham_bayes._validate`` on purpose: :mod:`samplers` must not import ``bingham_bayes``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "as_position",
+    "as_positions",
+    "as_covariance",
+    "as_mean",
+    "as_df",
+    "as_int",
+    "check_callable",
+    "initial_logdensity",
+]
+
+
+def as_finite(x: ArrayLike, name: str) -> np.ndarray:
+    """Return ``x`` as a finite float64 array.
+
+    Parameters
+    ----------
+    x : array_like
+        Input.
+    name : str
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float64 copy of ``x``.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is not numeric or has a non-finite entry.
+    """
+    if isinstance(x, str | bytes):
+        raise ValueError(f"`{name}` must be a real numeric array; got {type(x).__name__}")
+    try:
+        arr = np.array(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"`{name}` must be a real numeric array; got {type(x).__name__}") from exc
+    if not np.all(np.isfinite(arr)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise ValueError(f"`{name}` must be finite; entry {bad} is {arr[bad]!r}")
+    return arr
+
+
+def as_position(x: ArrayLike, name: str = "position") -> np.ndarray:
+    """Return one point of R^m as a finite float64 array of shape ``(m,)``, ``m >= 1``.
+
+    Parameters
+    ----------
+    x : array_like, shape (m,)
+        The point.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        Float64 copy of ``x``.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is not a finite vector with at least one entry.
+    """
+    arr = as_finite(x, name)
+    if arr.ndim != 1 or arr.shape[0] < 1:
+        raise ValueError(
+            f"`{name}` must be a vector of shape (m,) with m >= 1; got shape {arr.shape}"
+        )
+    return arr
+
+
+def as_positions(x: ArrayLike, chains: int, name: str = "init") -> np.ndarray:
+    """Return starting points for ``chains`` chains as an array of shape ``(chains, m)``.
+
+    Parameters
+    ----------
+    x : array_like, shape (m,) or (chains, m)
+        One point shared by all chains, or one point per chain.
+    chains : int
+        Number of chains.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (chains, m)
+        Float64 starting points.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` is non-finite or of the wrong shape.
+    """
+    arr = as_finite(x, name)
+    if arr.ndim == 1 and arr.shape[0] >= 1:
+        return np.broadcast_to(arr, (chains, arr.shape[0])).copy()
+    if arr.ndim == 2 and arr.shape[0] == chains and arr.shape[1] >= 1:
+        return arr
+    raise ValueError(
+        f"`{name}` must have shape (m,) or (chains, m) = ({chains}, m) with m >= 1; "
+        f"got shape {arr.shape}"
+    )
+
+
+def as_mean(x: ArrayLike, name: str = "mean") -> np.ndarray:
+    """Return a finite mean vector of shape ``(m,)``.
+
+    Parameters
+    ----------
+    x : array_like, shape (m,)
+        The mean.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        Float64 copy of ``x``.
+    """
+    return as_position(x, name)
+
+
+def as_covariance(c: ArrayLike, dim: int, name: str = "cov") -> np.ndarray:
+    """Return the lower Cholesky factor of a symmetric positive definite ``(dim, dim)`` matrix.
+
+    Parameters
+    ----------
+    c : array_like, shape (dim, dim)
+        Covariance matrix.
+    dim : int
+        Required size.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (dim, dim)
+        Lower-triangular ``L`` with ``L @ L.T == c``.
+
+    Raises
+    ------
+    ValueError
+        If ``c`` is non-finite, not of shape ``(dim, dim)``, not symmetric, or not
+        positive definite (the message gives the smallest eigenvalue).
+    """
+    arr = as_finite(c, name)
+    if arr.shape != (dim, dim):
+        raise ValueError(f"`{name}` must have shape ({dim}, {dim}); got shape {arr.shape}")
+    scale = max(float(np.max(np.abs(arr))), np.finfo(float).tiny)
+    asym = float(np.max(np.abs(arr - arr.T)))
+    if asym > 1e-10 * scale:
+        raise ValueError(f"`{name}` must be symmetric; largest |c - c.T| entry is {asym:.3g}")
+    arr = 0.5 * (arr + arr.T)
+    try:
+        return np.linalg.cholesky(arr)
+    except np.linalg.LinAlgError:
+        smallest = float(np.linalg.eigvalsh(arr)[0])
+        raise ValueError(
+            f"`{name}` must be positive definite; smallest eigenvalue is {smallest:.3g}"
+        ) from None
+
+
+def as_df(df: float | None, name: str = "df") -> float:
+    """Return Student-t degrees of freedom, ``inf`` for a normal distribution.
+
+    Parameters
+    ----------
+    df : float or None
+        Degrees of freedom; ``None`` or ``inf`` mean a normal distribution.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    float
+        Positive degrees of freedom, possibly ``inf``.
+
+    Raises
+    ------
+    TypeError
+        If ``df`` is not a real number.
+    ValueError
+        If ``df`` is not positive or is NaN.
+    """
+    if df is None:
+        return math.inf
+    if isinstance(df, bool) or not isinstance(df, numbers.Real):
+        raise TypeError(f"`{name}` must be a positive real number or None; got {df!r}")
+    value = float(df)
+    if not value > 0:
+        raise ValueError(f"`{name}` must be positive (or None for a normal); got {df!r}")
+    return value
+
+
+def as_int(n: Any, name: str, *, minimum: int) -> int:
+    """Return ``n`` as a Python int, raising unless it is an integer ``>= minimum``.
+
+    Parameters
+    ----------
+    n : int
+        Value to check.
+    name : str
+        Argument name used in error messages.
+    minimum : int
+        Smallest allowed value.
+
+    Returns
+    -------
+    int
+        ``n``.
+
+    Raises
+    ------
+    TypeError
+        If ``n`` is not an integer (booleans are refused).
+    ValueError
+        If ``n < minimum``.
+    """
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral):
+        raise TypeError(f"`{name}` must be an integer; got {type(n).__name__} {n!r}")
+    value = int(n)
+    if value < minimum:
+        raise ValueError(f"`{name}` must be >= {minimum}; got {value}")
+    return value
+
+
+def check_callable(f: Any, name: str) -> None:
+    """Raise :class:`TypeError` unless ``f`` is callable.
+
+    Parameters
+    ----------
+    f : object
+        Value to check.
+    name : str
+        Argument name used in error messages.
+
+    Raises
+    ------
+    TypeError
+        If ``f`` is not callable.
+    """
+    if not callable(f):
+        raise TypeError(f"`{name}` must be callable; got {type(f).__name__}")
+
+
+def initial_logdensity(
+    logdensity: Callable[[np.ndarray], float], position: np.ndarray, name: str = "logdensity"
+) -> float:
+    """Evaluate ``logdensity`` at a starting point and check that it is a finite scalar.
+
+    Parameters
+    ----------
+    logdensity : callable
+        Log density, ``(m,) -> float``.
+    position : numpy.ndarray, shape (m,)
+        Starting point.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    float
+        ``logdensity(position)``.
+
+    Raises
+    ------
+    TypeError
+        If ``logdensity`` is not callable.
+    ValueError
+        If the value is not a real scalar or is not finite (NaN, ``+inf`` or ``-inf``:
+        a chain cannot start outside the support).
+    """
+    check_callable(logdensity, name)
+    value = logdensity(position)
+    arr = np.asarray(value)
+    if arr.ndim != 0 or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
+        raise ValueError(
+            f"`{name}` must return a real scalar; at the starting point {position} it "
+            f"returned {type(value).__name__} of shape {arr.shape}"
+        )
+    out = float(arr)
+    if not math.isfinite(out):
+        raise ValueError(
+            f"`{name}` must be finite at the starting point; got {out!r} at {position}"
+        )
+    return out
+
+
+def step_logdensity(logdensity: Callable[[np.ndarray], float], position: np.ndarray) -> float:
+    """Evaluate ``logdensity`` at a proposal inside a kernel step.
+
+    NaN counts as ``-inf`` (the proposal is rejected); ``+inf`` raises, because a chain
+    that accepts it can never leave.
+
+    Parameters
+    ----------
+    logdensity : callable
+        Log density, ``(m,) -> float``.
+    position : numpy.ndarray, shape (m,)
+        Proposal.
+
+    Returns
+    -------
+    float
+        ``logdensity(position)``, NaN replaced by ``-inf``.
+
+    Raises
+    ------
+    ValueError
+        If the value is ``+inf``.
+    """
+    value = float(logdensity(position))
+    if value != value:  # NaN: reject the proposal
+        return -math.inf
+    if value == math.inf:
+        raise ValueError(
+            f"`logdensity` returned +inf at {position}; a log density must be bounded above"
+        )
+    return value

@@ -1,0 +1,250 @@
+"""The run loop: several chains of a kernel, warm-up, thinning, ArviZ output."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from samplers import _validate
+from samplers.base import Kernel, LogDensity
+
+if TYPE_CHECKING:  # arviz is imported lazily: it is slow to import.
+    import arviz
+
+__all__ = ["run"]
+
+#: Progress-bar refresh period in iterations (tqdm calls cost more than a kernel step).
+_PROGRESS_EVERY = 50
+
+
+def run(
+    logdensity: LogDensity,
+    init: ArrayLike,
+    *,
+    kernel: Kernel,
+    chains: int = 4,
+    draws: int = 1000,
+    warmup: int = 1000,
+    thin: int = 1,
+    rng: np.random.Generator | int | None = None,
+    progress: bool | None = None,
+    var_names: str | Sequence[str] | None = None,
+) -> arviz.InferenceData:
+    """Run ``chains`` chains of ``kernel`` on a log density over R^m.
+
+    Each chain gets its own generator from ``rng.spawn(chains)``, takes ``warmup``
+    adaptive steps (``adapt=True``; discarded), then ``draws * thin`` steps of which
+    every ``thin``-th is kept. Chains run one after another in this process.
+
+    Parameters
+    ----------
+    logdensity : callable
+        Unnormalised log density on R^m with respect to Lebesgue measure,
+        ``(m,) -> float``; ``-inf`` outside the support (NaN is treated as ``-inf``
+        at proposals).
+    init : array_like, shape (m,) or (chains, m)
+        Starting point shared by all chains, or one per chain (overdispersed starts
+        make R-hat meaningful). Must be finite with finite log density.
+    kernel : Kernel
+        Sampling algorithm, e.g. ``samplers.rwm.kernel()``,
+        ``samplers.independence.kernel(mean, cov, df=5)`` or
+        ``samplers.rejection.kernel(...)``.
+    chains : int, optional
+        Number of chains, ``>= 1``. Default 4.
+    draws : int, optional
+        Draws kept per chain, ``>= 1``. Default 1000.
+    warmup : int, optional
+        Warm-up (adaptation) steps per chain, discarded, ``>= 0``. Default 1000.
+    thin : int, optional
+        Keep every ``thin``-th post-warm-up step, ``>= 1``. Default 1.
+    rng : numpy.random.Generator or int, optional
+        Seed or generator, passed to :func:`numpy.random.default_rng`.
+    progress : bool, optional
+        Show a tqdm progress bar. Default (None): only if standard error is a terminal.
+    var_names : str or sequence of str, optional
+        Names of the parameters: ``m`` names give ``m`` scalar variables; one string
+        gives one vector variable of length ``m``. Default ``x0, ..., x{m-1}``.
+
+    Returns
+    -------
+    arviz.InferenceData
+        ``posterior``: the kept draws, dims ``(chain, draw)`` (plus one dim for a
+        vector variable). ``sample_stats``: ``lp`` (log density of each draw) and the
+        fields of the kernel's ``Info`` at each kept step (``accepted``,
+        ``acceptance_rate`` for the Metropolis kernels, ``n_proposals`` for rejection).
+        Attributes: ``kernel``, ``warmup``, ``thin``.
+
+    Raises
+    ------
+    TypeError
+        If ``logdensity`` is not callable, ``kernel`` is not a :class:`Kernel`, or a
+        count is not an integer.
+    ValueError
+        If ``init`` is non-finite or of the wrong shape, ``logdensity`` is not finite at
+        a starting point, ``chains``, ``draws`` or ``thin`` is below 1, ``warmup`` is
+        negative, or ``var_names`` does not match ``m``.
+
+    Notes
+    -----
+    Diagnostics are ArviZ's: ``arviz.rhat(idata)``, ``arviz.ess(idata)``,
+    ``arviz.summary(idata)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import samplers
+    >>> idata = samplers.run(lambda x: -0.5 * x @ x, np.zeros(3), kernel=samplers.rwm.kernel(),
+    ...                      chains=2, draws=100, warmup=100, rng=1, progress=False,
+    ...                      var_names="theta")
+    >>> idata.posterior["theta"].shape
+    (2, 100, 3)
+    """
+    _validate.check_callable(logdensity, "logdensity")
+    if not isinstance(kernel, Kernel):
+        raise TypeError(
+            "`kernel` must be a samplers.base.Kernel (e.g. samplers.rwm.kernel()); "
+            f"got {type(kernel).__name__}"
+        )
+    chains = _validate.as_int(chains, "chains", minimum=1)
+    draws = _validate.as_int(draws, "draws", minimum=1)
+    warmup = _validate.as_int(warmup, "warmup", minimum=0)
+    thin = _validate.as_int(thin, "thin", minimum=1)
+    starts = _validate.as_positions(init, chains, "init")
+    m = starts.shape[1]
+    names = _var_names(var_names, m)
+    if progress is not None and not isinstance(progress, bool | np.bool_):
+        raise TypeError(f"`progress` must be a bool or None; got {type(progress).__name__}")
+    show = _isatty() if progress is None else bool(progress)
+    rng = np.random.default_rng(rng)
+
+    states = []
+    for c in range(chains):
+        try:
+            states.append(kernel.init(starts[c], logdensity))
+        except ValueError as exc:
+            raise ValueError(f"chain {c}: cannot start at `init` = {starts[c]}: {exc}") from exc
+
+    positions = np.empty((chains, draws, m))
+    lps = np.empty((chains, draws))
+    stats: dict[str, np.ndarray] = {}
+    total = chains * (warmup + draws * thin)
+    bar = _progress_bar(total, show, kernel.name)
+    try:
+        for c, chain_rng in enumerate(rng.spawn(chains)):
+            state = states[c]
+            pending = 0
+            for _ in range(warmup):
+                state, _info = kernel.step(chain_rng, state, logdensity, True)
+                pending += 1
+                if pending == _PROGRESS_EVERY:
+                    bar.update(pending)
+                    pending = 0
+            for d in range(draws):
+                for _ in range(thin):
+                    state, info = kernel.step(chain_rng, state, logdensity, False)
+                pending += thin
+                if pending >= _PROGRESS_EVERY:
+                    bar.update(pending)
+                    pending = 0
+                positions[c, d] = state.position
+                lps[c, d] = state.logdensity
+                _record(stats, info, c, d, chains, draws)
+            bar.update(pending)
+    finally:
+        bar.close()
+
+    return _to_inference_data(
+        positions, lps, stats, names, attrs={"kernel": kernel.name, "warmup": warmup, "thin": thin}
+    )
+
+
+def _var_names(var_names: str | Sequence[str] | None, m: int) -> list[str] | str:
+    """Check ``var_names`` against the dimension ``m``."""
+    if var_names is None:
+        return [f"x{i}" for i in range(m)]
+    if isinstance(var_names, str):
+        if not var_names:
+            raise ValueError("`var_names` must be a non-empty string or m names")
+        return var_names
+    try:
+        names = list(var_names)
+    except TypeError:
+        raise TypeError(
+            f"`var_names` must be a string or a sequence of strings; got {type(var_names).__name__}"
+        ) from None
+    if not all(isinstance(n, str) and n for n in names):
+        raise TypeError(f"`var_names` must contain non-empty strings; got {names!r}")
+    if len(names) != m:
+        raise ValueError(f"`var_names` must have m = {m} names; got {len(names)}: {names!r}")
+    if len(set(names)) != m:
+        raise ValueError(f"`var_names` must be distinct; got {names!r}")
+    return names
+
+
+def _record(
+    stats: dict[str, np.ndarray], info: Any, c: int, d: int, chains: int, draws: int
+) -> None:
+    """Store the scalar fields of a kernel ``Info`` at chain ``c``, draw ``d``."""
+    if not dataclasses.is_dataclass(info):
+        return
+    for field in dataclasses.fields(info):
+        value = getattr(info, field.name)
+        if np.ndim(value) != 0:
+            continue
+        if field.name not in stats:
+            dtype = np.asarray(value).dtype
+            stats[field.name] = np.zeros((chains, draws), dtype=dtype)
+        stats[field.name][c, d] = value
+
+
+def _to_inference_data(
+    positions: np.ndarray,
+    lps: np.ndarray,
+    stats: dict[str, np.ndarray],
+    names: list[str] | str,
+    *,
+    attrs: dict[str, Any],
+) -> arviz.InferenceData:
+    """Pack the draws into an :class:`arviz.InferenceData`."""
+    import arviz as az
+
+    if isinstance(names, str):
+        posterior = {names: positions}
+        dims = {names: [f"{names}_dim_0"]}
+    else:
+        posterior = {name: positions[:, :, i] for i, name in enumerate(names)}
+        dims = None
+    sample_stats = {"lp": lps, **stats}
+    return az.from_dict(posterior=posterior, sample_stats=sample_stats, dims=dims, attrs=attrs)
+
+
+def _isatty() -> bool:
+    """Whether standard error is an interactive terminal."""
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+class _NoBar:
+    """Stand-in for a disabled progress bar (tqdm is then not imported)."""
+
+    def update(self, n: int) -> None:
+        """Do nothing."""
+
+    def close(self) -> None:
+        """Do nothing."""
+
+
+def _progress_bar(total: int, show: bool, name: str) -> Any:
+    """Return a tqdm bar over ``total`` steps, or a no-op stand-in if ``show`` is false."""
+    if not show:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=f"samplers.run ({name})", unit="step", smoothing=0.1)
