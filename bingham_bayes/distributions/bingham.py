@@ -158,7 +158,7 @@ class Bingham:
             ``"auto"`` (exact: ``"bessel"`` for d = 2, ``"contour"`` otherwise),
             ``"bessel"`` (d = 2, closed form), ``"contour"`` (exact, any d, about
             1e-13), ``"saddlepoint1"``/``"saddlepoint2"``/``"saddlepoint3"``
-            (Kume-Wood approximations; errors up to 0.16/0.02/0.02 in log c), ``"mc"``
+            (Kume-Wood approximations; errors up to 0.154/0.07/0.065 in log c), ``"mc"``
             (Monte Carlo check with ``size`` uniform points; for its standard error use
             :func:`bingham_bayes.special.normalizer.log_normalizer_mc`).
         rng : numpy.random.Generator or int, optional
@@ -404,9 +404,7 @@ class Bingham:
 
     # ------------------------------------------------------------------ fitting
     @classmethod
-    def fit(
-        cls, X: ArrayLike, *, weights: ArrayLike | None = None, tol: float = 1e-12
-    ) -> Bingham:
+    def fit(cls, X: ArrayLike, *, weights: ArrayLike | None = None, tol: float = 1e-12) -> Bingham:
         r"""Maximum-likelihood Bingham distribution from unit vectors.
 
         Parameters
@@ -493,10 +491,14 @@ class Bingham:
                 cand = lam.copy()
                 cand[:-1] += t * step
                 fc = objective(cand)
-                if fc <= f + 1e-4 * t * float(np.dot(g[:-1], step)) or t < 1e-12:
+                # Armijo condition, with slack for the round-off of log c near the optimum
+                slack = 1e-13 * (1.0 + abs(f))
+                if fc <= f + 1e-4 * t * float(np.dot(g[:-1], step)) + slack or t < 1e-12:
                     break
                 t *= 0.5
             lam, f = cand, fc
+            if np.max(np.abs(t * step)) <= 1e-15 * (1.0 + np.max(np.abs(lam))):
+                break
         else:
             warnings.warn(
                 "Bingham.fit did not converge; result may be inaccurate",

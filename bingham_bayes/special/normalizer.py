@@ -163,8 +163,10 @@ def _contour_terms(lp: np.ndarray, order: int):
     fi = np.imag(np.einsum("...k,...ki->...i", g, h))
     if order == 1:
         return f, fi, None
-    dh = -zl * (2.0 * lp[..., None, :] + z[:, None]) / (
-        2.0 * lp[..., None, :] * (lp[..., None, :] + z[:, None]) ** 2
+    dh = (
+        -zl
+        * (2.0 * lp[..., None, :] + z[:, None])
+        / (2.0 * lp[..., None, :] * (lp[..., None, :] + z[:, None]) ** 2)
     )
     fij = np.einsum("...k,...ki,...kj->...ij", g, h, h)
     diag = np.einsum("...k,...ki->...i", g, dh)
@@ -228,7 +230,8 @@ def log_normalizer_bessel(lam: ArrayLike) -> np.ndarray | float:
     if lam.shape[-1] != 2:
         raise ValueError(f"the Bessel closed form needs d = 2; got d = {lam.shape[-1]}")
     a = 0.5 * np.abs(lam[..., 0] - lam[..., 1])
-    out = math.log(2 * math.pi) + 0.5 * (lam[..., 0] + lam[..., 1]) + np.log(special.ive(0, a)) + a
+    # (l1 + l2)/2 + a = max(l1, l2): adding it last avoids cancelling a against -a.
+    out = math.log(2 * math.pi) + np.log(special.ive(0, a)) + np.maximum(lam[..., 0], lam[..., 1])
     return out[()] if np.ndim(out) == 0 else out
 
 
@@ -274,12 +277,14 @@ def log_normalizer_saddlepoint(lam: ArrayLike, order: int = 3) -> np.ndarray | f
     With the shift used by :func:`log_normalizer_contour` the saddle point is
     :math:`\hat t = 0`, and with :math:`K^{(j)} = \tfrac{(j-1)!}{2}\sum\lambda_i'^{-j}`,
     :math:`\hat c_1 = e^{\sigma}\, 2^{1/2}\pi^{(d-1)/2} K''^{-1/2} \prod\lambda_i'^{-1/2}`.
-    Measured maximum absolute error of :math:`\log c` over d = 2..10 and concentrations
-    0..1e8 (tests/special/test_normalizer.py): order 1 below 0.16, order 2 below 0.02,
-    order 3 below 0.02. The error is largest when one direction dominates (the
-    distribution of ``R`` then approaches a scaled chi-square with one degree of freedom,
-    for which the saddle-point approximation has a fixed relative error) and vanishes
-    as ``d -> inf`` at low concentration.
+    Maximum absolute error of :math:`\log c` measured over 3000 random concentration
+    vectors per dimension, d = 2..10, concentrations 0..1e8 (asserted on a grid in
+    tests/special/test_normalizer.py): order 1 at most 0.1534, order 2 at most 0.066,
+    order 3 at most 0.061 (asserted: 0.1535, 0.07, 0.065). Order 1's worst case is the limit where one direction
+    dominates: ``R`` then approaches a scaled chi-square with one degree of freedom,
+    whose saddle-point density is off by the Stirling factor
+    :math:`\log(\Gamma(1/2) / \sqrt{2\pi/e}) = (1 - \log 2)/2 = 0.1534`; the errors
+    vanish as ``d -> inf`` at low concentration.
 
     References
     ----------
@@ -378,9 +383,7 @@ def log_normalizer(lam: ArrayLike, *, method: str = "auto") -> np.ndarray | floa
         return log_normalizer_contour(lam)
     if method.startswith("saddlepoint") and method[-1:] in "123" and len(method) == 12:
         return log_normalizer_saddlepoint(lam, order=int(method[-1]))
-    raise ValueError(
-        f"`method` must be one of {[m for m in METHODS if m != 'mc']}; got {method!r}"
-    )
+    raise ValueError(f"`method` must be one of {[m for m in METHODS if m != 'mc']}; got {method!r}")
 
 
 def grad_log_normalizer(lam: ArrayLike) -> np.ndarray:

@@ -1,0 +1,358 @@
+"""Bingham normaliser vs independent computations.
+
+References are computed here, in the test, by methods that share no code with the
+package:
+
+* d = 2: mpmath quadrature over the angle, ``c = int_0^{2pi} exp(l1 cos^2 + l2 sin^2)``.
+* d = 3: mpmath quadrature of the 1-D representation (x3 = t, the azimuth integrated
+  by a Bessel function)
+  ``c = 2 pi int_{-1}^{1} exp(l3 t^2 + (l1+l2)(1-t^2)/2) I0((l1-l2)(1-t^2)/2) dt``.
+* d = 4: Hopf coordinates, ``x = (r cos a, r sin a, s cos b, s sin b)``, ``u = r^2``,
+  ``c = 2 pi^2 int_0^1 g12(u) g34(1-u) du`` with
+  ``g_ab(u) = exp((la+lb) u/2) I0((la-lb) u/2)``.
+* d = 5..10, low concentration: the moment series
+  ``E_unif[exp(q)] = sum_n E[(sum l_i z_i^2)^n] / (n! 2^n (d/2)_n)`` with Gaussian
+  ``z`` (moments from the cumulants ``2^(j-1) (j-1)! sum l_i^j``), in mpmath, after
+  shifting so that every eigenvalue is >= 0 (all terms positive).
+* d = 5..10, high concentration: the dimension recursion
+  ``c_d(l) = int_{-1}^{1} exp(l_d t^2) (1-t^2)^((d-3)/2) c_{d-1}((1-t^2) l_{1:d-1}) dt``
+  by scipy quadrature, a consistency check anchored at d = 3 by the mpmath reference.
+"""
+
+import functools
+import math
+
+import mpmath as mp
+import numpy as np
+import pytest
+from scipy import integrate
+
+from bingham_bayes.special import normalizer as nz
+
+
+def _hp(fn):
+    """Run an mpmath reference at 30 digits whatever the global precision is."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with mp.workdps(30):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+# Breakpoints clustering at both ends of [0, 1] for peaked integrands.
+_BREAKS = sorted(
+    {0.0, 1.0, *[10.0**-k for k in range(1, 12)], *[1 - 10.0**-k for k in range(1, 12)]}
+)
+
+
+def _mp_quad(f):
+    pts = [mp.mpf(p) for p in _BREAKS]
+    return mp.quad(f, pts)
+
+
+@_hp
+def ref_d2(lam):
+    l1, l2 = (mp.mpf(v) for v in lam)
+    top = max(l1, l2)
+    # symmetric in the four quadrants: 4 int_0^{pi/2}; breakpoints map [0,1] -> [0, pi/2]
+    val = 4 * _mp_quad(
+        lambda u: (
+            mp.exp(l1 * mp.cos(u * mp.pi / 2) ** 2 + l2 * mp.sin(u * mp.pi / 2) ** 2 - top)
+            * mp.pi
+            / 2
+        )
+    )
+    return float(mp.log(val) + top)
+
+
+@_hp
+def ref_d3(lam):
+    l1, l2, l3 = (mp.mpf(v) for v in lam)
+    top = max(l1, l2, l3)
+
+    def g(t):
+        u = 1 - t * t
+        a = abs(l1 - l2) * u / 2
+        return mp.exp(l3 * t * t + (l1 + l2) * u / 2 + a - top) * mp.besseli(0, a) * mp.exp(-a)
+
+    return float(mp.log(4 * mp.pi * _mp_quad(g)) + top)
+
+
+@_hp
+def ref_d4(lam):
+    l1, l2, l3, l4 = (mp.mpf(v) for v in lam)
+    top = max(l1, l2, l3, l4)
+
+    def gab(la, lb, u):
+        a = abs(la - lb) * u / 2
+        return mp.exp((la + lb) * u / 2 + a) * mp.besseli(0, a) * mp.exp(-a)
+
+    val = _mp_quad(lambda u: gab(l1, l2, u) * gab(l3, l4, 1 - u) * mp.exp(-top))
+    return float(mp.log(2 * mp.pi**2 * val) + top)
+
+
+@_hp
+def ref_series(lam):
+    lam = [mp.mpf(v) for v in lam]
+    terms = int(3 * (max(lam) - min(lam))) + 80  # terms decay like spread^n / n!
+    d = len(lam)
+    low = min(lam)
+    lp = [v - low for v in lam]  # >= 0
+    kappa = [
+        2 ** (j - 1) * mp.factorial(j - 1) * sum(v**j for v in lp) for j in range(1, terms + 1)
+    ]
+    mom = [mp.mpf(1)]
+    for n in range(1, terms + 1):  # moments from cumulants
+        mom.append(
+            sum(mp.binomial(n - 1, j - 1) * kappa[j - 1] * mom[n - j] for j in range(1, n + 1))
+        )
+    total = mp.mpf(0)
+    for n in range(terms + 1):
+        total += mom[n] / (mp.factorial(n) * mp.mpf(2) ** n * mp.rf(mp.mpf(d) / 2, n))
+    log_area = mp.log(2) + mp.mpf(d) / 2 * mp.log(mp.pi) - mp.loggamma(mp.mpf(d) / 2)
+    return float(log_area + mp.log(total) + low)
+
+
+def ref_recursion(lam):
+    """c_d from c_{d-1} (package contour) by 1-D quadrature; lam[-1] is the top eigenvalue."""
+    lam = np.asarray(lam, float)
+    d = lam.size
+    top = lam.max()
+    lam = lam - top
+
+    def integrand(t):
+        u = 1.0 - t * t
+        inner = nz.log_normalizer_contour(u * lam[:-1]) if u > 0 else nz.log_sphere_area(d - 1)
+        return math.exp(lam[-1] * t * t + 0.5 * (d - 3) * math.log(max(u, 1e-300)) + inner)
+
+    pts = [1 - 10.0**-k for k in range(1, 10)]
+    val, _ = integrate.quad(integrand, 0.0, 1.0, points=pts, limit=500, epsabs=0, epsrel=1e-13)
+    return math.log(2 * val) + top
+
+
+# ----------------------------------------------------------------- exact values
+
+CONC = [0.0, 1e-3, 0.5, 3.0, 40.0, 1e3, 1e5, 1e7]
+
+
+def test_uniform_is_sphere_area():
+    for d in range(2, 11):
+        area = 2 * math.pi ** (d / 2) / math.gamma(d / 2)
+        assert nz.log_normalizer_contour(np.zeros(d)) == pytest.approx(math.log(area), abs=1e-12)
+        assert float(nz.log_normalizer(np.zeros(d))) == pytest.approx(math.log(area), abs=1e-12)
+    assert math.exp(nz.log_normalizer([0.0, 0.0])) == pytest.approx(2 * math.pi, rel=1e-14)
+    assert math.exp(nz.log_normalizer([0.0, 0.0, 0.0])) == pytest.approx(4 * math.pi, rel=1e-13)
+
+
+@pytest.mark.parametrize("k", CONC + [1e8])
+def test_d2_bessel_and_contour_vs_mpmath(k):
+    lam = [0.0, -k]
+    ref = ref_d2(lam) if k <= 1e5 else None
+    bessel = nz.log_normalizer_bessel(lam)
+    contour = nz.log_normalizer_contour(lam)
+    if ref is not None:
+        assert abs(bessel - ref) < 1e-12
+    # Bessel closed form in mpmath (independent of scipy's ive)
+    with mp.workdps(30):
+        exact = float(mp.log(2 * mp.pi * mp.besseli(0, mp.mpf(k) / 2)) - mp.mpf(k) / 2)
+    assert abs(bessel - exact) < 1e-12
+    assert abs(contour - exact) < 1e-10
+
+
+D3_CASES = [(0.0, -a, -b) for a in CONC for b in CONC if b >= a and (a, b) != (0.0, 0.0)][::2] + [
+    (0.0, -1e3, -1e3 - 1e-3),  # nearly repeated
+    (0.0, 0.0, -1e7),  # repeated top eigenvalue
+    (3.0, -2e6, 7.0),  # unsorted, shifted
+    (0.0, -1e8, -1e8),
+]
+
+
+@pytest.mark.parametrize("lam", D3_CASES)
+def test_d3_contour_vs_mpmath(lam):
+    ref = ref_d3(lam)
+    assert abs(nz.log_normalizer_contour(lam) - ref) < 1e-10
+    assert abs(float(nz.log_normalizer(lam)) - ref) < 1e-10
+
+
+D4_CASES = [
+    (0.0, 0.0, 0.0, -1.0),
+    (0.0, -0.5, -3.0, -40.0),
+    (0.0, -40.0, -40.0, -40.0),
+    (0.0, 0.0, -1e3, -1e5),
+    (0.0, -1e7, -1e7, -1e7),
+    (0.0, -1.0, -1e4, -1e7),
+    (0.0, 0.0, 0.0, -1e7),
+    (-5.0, 2.0, -7e5, 2.0),
+]
+
+
+@pytest.mark.parametrize("lam", D4_CASES)
+def test_d4_contour_vs_mpmath(lam):
+    ref = ref_d4(lam)
+    assert abs(nz.log_normalizer_contour(lam) - ref) < 1e-10
+
+
+SERIES_CASES = [
+    (0.0, -1.0, -2.0, -3.0, -4.0),
+    (0.0, 0.0, -10.0, -10.0, -30.0, -30.0),
+    (0.0, -0.1, -0.2, -5.0, -8.0, -13.0, -21.0),
+    (0.0,) * 4 + (-20.0,) * 4,
+    (0.0, -1.0, -1.0, -2.0, -3.0, -5.0, -8.0, -13.0, -21.0, -34.0),
+]
+
+
+@pytest.mark.parametrize("lam", SERIES_CASES)
+def test_higher_d_vs_series(lam):
+    ref = ref_series(lam)
+    assert abs(nz.log_normalizer_contour(lam) - ref) < 1e-10
+
+
+RECURSION_CASES = [
+    (-1e8, -1e5, -30.0, 0.0, 0.0),
+    (-1e7,) * 5 + (0.0,),
+    (-1e8, -1e6, -1e4, -1e2, -1.0, -0.01, 0.0),
+    (-1e3, -1e3, -1e3, -1e3, -1e3, -1e3, -1e3, 0.0),
+    (-1e8, -1e8, -1e8, -1e8, -5.0, -5.0, -5.0, -5.0, -1e-3, 0.0),
+]
+
+
+# the reference quadrature may warn about round-off at 1e-13; the 1e-8 check still holds
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+@pytest.mark.parametrize("lam", RECURSION_CASES)
+def test_higher_d_vs_recursion(lam):
+    assert abs(nz.log_normalizer_contour(lam) - ref_recursion(lam)) < 1e-8
+
+
+def test_shift_property_and_batching():
+    rng = np.random.default_rng(1)
+    lam = -(10 ** rng.uniform(-2, 7, size=(20, 5)))
+    base = nz.log_normalizer_contour(lam)
+    for c in (-1e3, 2.5, 1e6):
+        np.testing.assert_allclose(nz.log_normalizer_contour(lam + c), base + c, rtol=0, atol=1e-9)
+    each = np.array([nz.log_normalizer_contour(row) for row in lam])
+    np.testing.assert_allclose(base, each, rtol=0, atol=1e-14)
+
+
+def test_finite_everywhere_in_range():
+    rng = np.random.default_rng(2)
+    for d in range(2, 11):
+        lam = -(10 ** rng.uniform(-8, 8, size=(200, d))) * (rng.random((200, d)) < 0.8)
+        lam[:5] = -1e8
+        lam[5:10] = 0.0
+        for fn in (nz.log_normalizer_contour, nz.grad_log_normalizer, nz.hess_log_normalizer):
+            assert np.all(np.isfinite(fn(lam)))
+        for order in (1, 2, 3):
+            assert np.all(np.isfinite(nz.log_normalizer_saddlepoint(lam, order)))
+
+
+# ----------------------------------------------------------------- derivatives
+
+
+@_hp
+def ref_d3_moment(lam):
+    """E[x3^2] for d = 3 by mpmath quadrature (same representation as ref_d3)."""
+    l1, l2, l3 = (mp.mpf(v) for v in lam)
+    top = max(l1, l2, l3)
+
+    def g(t, power):
+        u = 1 - t * t
+        a = abs(l1 - l2) * u / 2
+        return (
+            t**power
+            * mp.exp(l3 * t * t + (l1 + l2) * u / 2 + a - top)
+            * mp.besseli(0, a)
+            * mp.exp(-a)
+        )
+
+    return float(_mp_quad(lambda t: g(t, 2)) / _mp_quad(lambda t: g(t, 0)))
+
+
+@pytest.mark.parametrize(
+    "lam", [(0.0, -1.0, -5.0), (-40.0, 0.0, -3.0), (0.0, -1e3, -1e6), (-1e7, 0.0, -1e7)]
+)
+def test_gradient_is_second_moment_mpmath(lam):
+    # put each eigenvalue last in turn so that E[x_i^2] is the t^2 moment
+    grad = nz.grad_log_normalizer(lam)
+    assert grad.sum() == pytest.approx(1.0, abs=1e-13)
+    for i in range(3):
+        perm = [j for j in range(3) if j != i] + [i]
+        ref = ref_d3_moment([lam[j] for j in perm])
+        assert abs(grad[i] - ref) < 1e-10
+
+
+@pytest.mark.parametrize("d", [2, 3, 5, 8])
+def test_gradient_and_hessian_vs_finite_differences(d):
+    rng = np.random.default_rng(d)
+    lam = np.concatenate([[0.0], -(10 ** rng.uniform(-1, 2, size=d - 1))])
+    g = nz.grad_log_normalizer(lam)
+    h = nz.hess_log_normalizer(lam)
+    eps = 1e-5
+    for i in range(d):
+        e = np.zeros(d)
+        e[i] = eps
+        fd = (nz.log_normalizer_contour(lam + e) - nz.log_normalizer_contour(lam - e)) / (2 * eps)
+        assert abs(fd - g[i]) < 1e-8
+        fdg = (nz.grad_log_normalizer(lam + e) - nz.grad_log_normalizer(lam - e)) / (2 * eps)
+        np.testing.assert_allclose(h[:, i], fdg, atol=1e-7)
+    np.testing.assert_allclose(h.sum(axis=1), 0.0, atol=1e-12)
+    assert np.linalg.eigvalsh(h)[0] > -1e-12
+
+
+def test_d2_gradient_bessel_vs_contour():
+    for k in (0.0, 0.3, 7.0, 1e4, 1e8):
+        lam = np.array([-k, 0.0])
+        gb = nz.grad_log_normalizer(lam)  # Bessel ratio for d = 2
+        _, lp = nz._shifted(lam)
+        f, fi, _ = nz._contour_terms(lp, 1)
+        gc = 0.5 / lp - fi / f
+        np.testing.assert_allclose(gb, gc, atol=1e-12)
+
+
+def test_high_concentration_moments_are_gaussian_limit():
+    # For kappa -> inf, E[x_i^2] -> 1 / (2 kappa_i) (tangent-plane Gaussian).
+    lam = np.array([-1e8, -4e7, 0.0])
+    g = nz.grad_log_normalizer(lam)
+    np.testing.assert_allclose(g[:2], 0.5 / np.array([1e8, 4e7]), rtol=1e-6)
+
+
+# ----------------------------------------------------------------- approximations
+
+
+@pytest.mark.parametrize("d", [2, 3, 4, 6, 10])
+def test_saddlepoint_within_documented_bounds(d):
+    rng = np.random.default_rng(10 + d)
+    lam = -(10 ** rng.uniform(-3, 8, size=(300, d))) * (rng.random((300, d)) < 0.9)
+    exact = nz.log_normalizer_contour(lam)
+    bounds = {1: 0.1535, 2: 0.07, 3: 0.065}
+    errs = {}
+    for order, bound in bounds.items():
+        errs[order] = np.max(np.abs(nz.log_normalizer_saddlepoint(lam, order) - exact))
+        assert errs[order] < bound
+    assert errs[3] < errs[1]
+
+
+def test_monte_carlo_agrees_within_5_se():
+    rng = np.random.default_rng(3)
+    for lam in ([0.0, -1.0, -2.0], [0.0, -0.5, -0.5, -3.0], [1.0, 0.0, 0.0, 0.0, -2.0, -2.0]):
+        est, se = nz.log_normalizer_mc(lam, 200_000, rng=rng)
+        assert abs(est - nz.log_normalizer_contour(lam)) < 5 * se
+
+
+# ----------------------------------------------------------------- bad input
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="lam"):
+        nz.log_normalizer([1.0])
+    with pytest.raises(ValueError, match="finite"):
+        nz.log_normalizer([0.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match="method"):
+        nz.log_normalizer([0.0, 1.0, 2.0], method="quadrature")
+    with pytest.raises(ValueError, match="d = 2"):
+        nz.log_normalizer_bessel([0.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="order"):
+        nz.log_normalizer_saddlepoint([0.0, 1.0], order=4)
+    with pytest.raises(ValueError, match="`n`"):
+        nz.log_normalizer_mc([0.0, 1.0], 1)
