@@ -280,9 +280,9 @@ def log_normalizer_saddlepoint(lam: ArrayLike, order: int = 3) -> np.ndarray | f
     Maximum absolute error of :math:`\log c` measured over 3000 random concentration
     vectors per dimension, d = 2..10, concentrations 0..1e8 (asserted on a grid in
     tests/special/test_normalizer.py): order 1 at most 0.1534, order 2 at most 0.066,
-    order 3 at most 0.061 (asserted: 0.1535, 0.07, 0.065). Order 1's worst case is the limit where one direction
-    dominates: ``R`` then approaches a scaled chi-square with one degree of freedom,
-    whose saddle-point density is off by the Stirling factor
+    order 3 at most 0.061 (asserted: 0.1535, 0.07, 0.065). Order 1's worst case is the
+    limit where one direction dominates: ``R`` then approaches a scaled chi-square with
+    one degree of freedom, whose saddle-point density is off by the Stirling factor
     :math:`\log(\Gamma(1/2) / \sqrt{2\pi/e}) = (1 - \log 2)/2 = 0.1534`; the errors
     vanish as ``d -> inf`` at low concentration.
 
