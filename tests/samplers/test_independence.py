@@ -1,0 +1,172 @@
+"""Tests of samplers/independence.py: independence Metropolis with normal / t proposals.
+
+Statistical checks follow sampler_targets.py: means within 5 ESS-based MCSE of exact
+values; goodness-of-fit tests at ALPHA = 1e-3; fixed seeds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sampler_targets import (
+    ALPHA,
+    BANANA_B,
+    NORMAL_COV,
+    NORMAL_MEAN,
+    SKEWED_MEAN,
+    SKEWED_VAR,
+    assert_mc_close,
+    banana_logdensity,
+    chain_array,
+    normal_logdensity,
+    skewed_logdensity,
+)
+from scipy import stats
+
+import samplers
+from samplers import independence
+
+
+@pytest.mark.parametrize("df", [None, 4.0])
+def test_proposal_logpdf_matches_scipy(df, rng):
+    mean = np.array([0.5, -1.0, 2.0])
+    a = rng.standard_normal((3, 3))
+    cov = a @ a.T + 0.5 * np.eye(3)
+    prop = independence.proposal(mean, cov, df=df)
+    x = rng.standard_normal((7, 3)) * 2
+    if df is None:
+        ref = stats.multivariate_normal(mean, cov).logpdf(x)
+    else:
+        ref = stats.multivariate_t(mean, cov, df=df).logpdf(x)
+    np.testing.assert_allclose(prop.logpdf(x), ref, rtol=1e-12)
+    y, lq = prop.draw_one(rng)
+    assert lq == pytest.approx(float(prop.logpdf(y)), rel=1e-12)
+
+
+@pytest.mark.parametrize("df", [None, 3.0])
+def test_proposal_sample_goodness_of_fit(df, rng):
+    # Squared Mahalanobis distance: chi2(m) for the normal, m * F(m, df) for the t.
+    mean = np.array([1.0, 2.0])
+    prop = independence.proposal(mean, NORMAL_COV, df=df)
+    x = prop.sample(rng, 20_000)
+    assert x.shape == (20_000, 2)
+    d = x - mean
+    q = np.einsum("ni,ij,nj->n", d, np.linalg.inv(NORMAL_COV), d)
+    ref = stats.chi2(2).cdf if df is None else stats.f(2, df).cdf
+    arg = q if df is None else q / 2
+    assert stats.kstest(arg, ref).pvalue > ALPHA
+
+
+def test_exact_proposal_accepts_every_step(rng):
+    # If q is the target (up to a constant) the weight p/q is constant: every
+    # proposal is accepted with probability 1 (up to rounding).
+    k = independence.kernel(NORMAL_MEAN, NORMAL_COV)
+    idata = samplers.run(
+        normal_logdensity,
+        np.zeros(2),
+        kernel=k,
+        chains=2,
+        draws=500,
+        warmup=0,
+        rng=rng,
+        progress=False,
+    )
+    assert bool(idata.sample_stats["accepted"].all())
+    np.testing.assert_allclose(idata.sample_stats["acceptance_rate"], 1.0, rtol=1e-12)
+
+
+def test_correlated_normal_moments_with_t_proposal():
+    # Proposal: heavier tails and a wrong (inflated, uncorrelated) scale.
+    k = independence.kernel(NORMAL_MEAN + 0.3, np.diag([2.0, 16.0]), df=5)
+    idata = samplers.run(
+        normal_logdensity, np.zeros(2), kernel=k, draws=3000, warmup=200, rng=21, progress=False
+    )
+    x0, x1 = chain_array(idata, "x0"), chain_array(idata, "x1")
+    d0, d1 = x0 - NORMAL_MEAN[0], x1 - NORMAL_MEAN[1]
+    assert_mc_close(x0, NORMAL_MEAN[0])
+    assert_mc_close(x1, NORMAL_MEAN[1])
+    assert_mc_close(d0 * d0, NORMAL_COV[0, 0])
+    assert_mc_close(d1 * d1, NORMAL_COV[1, 1])
+    assert_mc_close(d0 * d1, NORMAL_COV[0, 1])
+
+
+def test_banana_moments_with_t_proposal():
+    k = independence.kernel(np.zeros(2), np.diag([1.5, 1.0 + 2.0 * BANANA_B**2]), df=4)
+    idata = samplers.run(
+        banana_logdensity, np.zeros(2), kernel=k, draws=4000, warmup=200, rng=22, progress=False
+    )
+    x0, x1 = chain_array(idata, "x0"), chain_array(idata, "x1")
+    assert_mc_close(x0, 0.0)
+    assert_mc_close(x1, 0.0)
+    assert_mc_close(x0 * x0, 1.0)
+    assert_mc_close(x1 * x1, 1.0 + 2.0 * BANANA_B**2)
+    assert_mc_close(x0 * x0 * x1, 2.0 * BANANA_B)
+
+
+def test_skewed_1d_moments_from_quadrature():
+    k = independence.kernel([0.5], [[1.0]], df=3)
+    idata = samplers.run(
+        skewed_logdensity, np.zeros(1), kernel=k, draws=3000, warmup=100, rng=23, progress=False
+    )
+    x = chain_array(idata, "x0")
+    assert_mc_close(x, SKEWED_MEAN)
+    assert_mc_close((x - SKEWED_MEAN) ** 2, SKEWED_VAR)
+
+
+def test_acceptance_probability_is_weight_ratio(rng):
+    prop = independence.proposal(np.zeros(1), np.eye(1), df=5)
+    state = independence.init(np.array([0.3]), skewed_logdensity, prop)
+    for _ in range(50):
+        new, info = independence.step(rng, state, skewed_logdensity, prop)
+        if info.accepted:
+            y = new.position
+            w = lambda z: skewed_logdensity(z) - float(prop.logpdf(z))  # noqa: E731
+            expected = min(1.0, math.exp(w(y) - w(state.position)))
+            assert info.acceptance_rate == pytest.approx(expected, rel=1e-10)
+            assert new.logweight == pytest.approx(w(y), rel=1e-12)
+        else:
+            assert new is state
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        (
+            {"cov": [[1.0, 2.0], [2.0, 1.0]]},
+            ValueError,
+            "`cov` must be positive definite; smallest eigenvalue is -1",
+        ),
+        ({"cov": [[1.0, np.inf], [np.inf, 1.0]]}, ValueError, "`cov` must be finite"),
+        ({"cov": np.eye(3)}, ValueError, r"`cov` must have shape \(2, 2\)"),
+        ({"mean": [0.0, np.nan]}, ValueError, "`mean` must be finite"),
+        ({"mean": [[0.0, 0.0]]}, ValueError, r"`mean` must be a vector of shape \(m,\)"),
+        ({"df": 0.0}, ValueError, "`df` must be positive"),
+        ({"df": -3}, ValueError, "`df` must be positive"),
+        ({"df": "5"}, TypeError, "`df` must be a positive real number"),
+    ],
+)
+def test_bad_proposal_arguments(kwargs, exc, match):
+    args = {"mean": np.zeros(2), "cov": np.eye(2)} | kwargs
+    with pytest.raises(exc, match=match):
+        independence.kernel(args.pop("mean"), args.pop("cov"), **args)
+
+
+def test_init_checks():
+    prop = independence.proposal(np.zeros(2), np.eye(2))
+    with pytest.raises(TypeError, match="`proposal` must be a samplers.independence.Proposal"):
+        independence.init(np.zeros(2), normal_logdensity, {"mean": 0})
+    with pytest.raises(ValueError, match=r"`position` must have shape \(2,\)"):
+        independence.init(np.zeros(3), normal_logdensity, prop)
+    with pytest.raises(ValueError, match="`logdensity` must be finite at the starting point"):
+        independence.init(np.zeros(2), lambda x: math.nan, prop)
+    with pytest.raises(ValueError, match="`init` must have m = 2 entries"):
+        samplers.run(
+            normal_logdensity,
+            np.zeros(3),
+            kernel=independence.kernel(np.zeros(2), np.eye(2)),
+            draws=1,
+            warmup=0,
+            progress=False,
+        )
