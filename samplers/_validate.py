@@ -55,7 +55,7 @@ def as_finite(x: ArrayLike, name: str) -> np.ndarray:
         raise ValueError(f"`{name}` must be a real numeric array; got {type(x).__name__}") from exc
     if not np.all(np.isfinite(arr)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise ValueError(f"`{name}` must be finite; entry {bad} is {arr[bad]!r}")
+        raise ValueError(f"`{name}` must be finite; entry {bad} is {float(arr[bad])!r}")
     return arr
 
 

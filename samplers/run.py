@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -220,7 +221,10 @@ def _to_inference_data(
         posterior = {name: positions[:, :, i] for i, name in enumerate(names)}
         dims = None
     sample_stats = {"lp": lps, **stats}
-    return az.from_dict(posterior=posterior, sample_stats=sample_stats, dims=dims, attrs=attrs)
+    with warnings.catch_warnings():
+        # ArviZ guesses at a layout mistake when chains > draws; ours is (chain, draw).
+        warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
+        return az.from_dict(posterior=posterior, sample_stats=sample_stats, dims=dims, attrs=attrs)
 
 
 def _isatty() -> bool:

@@ -1,0 +1,255 @@
+"""Tests of samplers/run.py: chains, warm-up, thinning, progress, InferenceData layout."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sampler_targets import NORMAL_COV, NORMAL_MEAN, normal_logdensity
+
+import samplers
+from samplers import independence, rwm
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", FutureWarning)
+    import arviz as az
+
+
+def _std_normal(x):
+    return -0.5 * float(x @ x)
+
+
+def _run(**kw):
+    args = dict(kernel=rwm.kernel(), chains=2, draws=50, warmup=20, rng=0, progress=False)
+    return samplers.run(_std_normal, np.zeros(2), **(args | kw))
+
+
+def test_inference_data_layout():
+    idata = samplers.run(
+        normal_logdensity,
+        np.zeros(2),
+        kernel=rwm.kernel(),
+        chains=3,
+        draws=120,
+        warmup=30,
+        thin=2,
+        rng=1,
+        progress=False,
+        var_names=["slope", "offset"],
+    )
+    assert isinstance(idata, az.InferenceData)
+    assert set(idata.groups()) == {"posterior", "sample_stats"}
+    assert list(idata.posterior.data_vars) == ["slope", "offset"]
+    assert idata.posterior["slope"].dims == ("chain", "draw")
+    assert idata.posterior["slope"].shape == (3, 120)
+    ss = idata.sample_stats
+    assert set(ss.data_vars) == {"lp", "accepted", "acceptance_rate"}
+    assert ss["accepted"].dtype == bool and ss["accepted"].shape == (3, 120)
+    assert ss["acceptance_rate"].dtype == np.float64
+    assert 0.0 <= float(ss["acceptance_rate"].min()) <= float(ss["acceptance_rate"].max()) <= 1
+    # lp is the log density at each stored draw.
+    x = np.stack([idata.posterior["slope"].values, idata.posterior["offset"].values], axis=-1)
+    lp = np.apply_along_axis(normal_logdensity, -1, x)
+    np.testing.assert_allclose(ss["lp"].values, lp, rtol=1e-12)
+    assert idata.attrs["kernel"] == "rwm"
+    assert idata.attrs["warmup"] == 30 and idata.attrs["thin"] == 2
+    # ArviZ diagnostics work on it directly.
+    summary = az.summary(idata)
+    assert list(summary.index) == ["slope", "offset"]
+
+
+def test_vector_variable_name():
+    idata = _run(var_names="theta")
+    assert idata.posterior["theta"].shape == (2, 50, 2)
+    assert idata.posterior["theta"].dims == ("chain", "draw", "theta_dim_0")
+
+
+def test_default_names():
+    assert list(_run().posterior.data_vars) == ["x0", "x1"]
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    chains=st.integers(1, 3),
+    draws=st.integers(1, 20),
+    warmup=st.integers(0, 10),
+    thin=st.integers(1, 3),
+    m=st.integers(1, 3),
+)
+def test_shapes(chains, draws, warmup, thin, m):
+    idata = samplers.run(
+        _std_normal,
+        np.zeros(m),
+        kernel=rwm.kernel(),
+        chains=chains,
+        draws=draws,
+        warmup=warmup,
+        thin=thin,
+        rng=0,
+        progress=False,
+        var_names="x",
+    )
+    assert idata.posterior["x"].shape == (chains, draws, m)
+    assert idata.sample_stats["lp"].shape == (chains, draws)
+
+
+def test_reproducible_and_seed_sensitive():
+    a, b, c = _run(rng=7), _run(rng=7), _run(rng=8)
+    np.testing.assert_array_equal(a.posterior["x0"].values, b.posterior["x0"].values)
+    assert not np.array_equal(a.posterior["x0"].values, c.posterior["x0"].values)
+    g = np.random.default_rng(7)
+    d = _run(rng=g)
+    np.testing.assert_array_equal(a.posterior["x0"].values, d.posterior["x0"].values)
+
+
+def test_chains_are_different_from_one_start():
+    x = _run(chains=3).posterior["x0"].values
+    assert not np.array_equal(x[0], x[1]) and not np.array_equal(x[1], x[2])
+
+
+def test_thinning_keeps_every_thin_th_step():
+    # Same seed: the thinned run consumes randomness exactly as the unthinned one.
+    full = _run(draws=90, thin=1)
+    thinned = _run(draws=30, thin=3)
+    np.testing.assert_array_equal(
+        thinned.posterior["x1"].values, full.posterior["x1"].values[:, 2::3]
+    )
+    np.testing.assert_array_equal(
+        thinned.sample_stats["accepted"].values, full.sample_stats["accepted"].values[:, 2::3]
+    )
+
+
+def test_warmup_is_discarded_and_per_chain_init():
+    # With warmup = 0, the first draw is one step from the chain's start.
+    starts = np.array([[100.0, 0.0], [-100.0, 0.0]])
+    idata = samplers.run(
+        _std_normal,
+        starts,
+        kernel=rwm.kernel(cov=1e-6 * np.eye(2)),
+        chains=2,
+        draws=3,
+        warmup=0,
+        rng=0,
+        progress=False,
+    )
+    first = idata.posterior["x0"].values[:, 0]
+    np.testing.assert_allclose(first, [100.0, -100.0], atol=0.01)
+
+
+def test_rhat_and_ess_from_arviz():
+    # Four well-mixed chains on a 2-D normal: R-hat below the 1.01 threshold of
+    # Vehtari et al. (2021); bulk ESS a sizeable fraction of the 8000 draws.
+    k = independence.kernel(NORMAL_MEAN, 1.5 * NORMAL_COV, df=6)
+    idata = samplers.run(
+        normal_logdensity, np.zeros(2), kernel=k, draws=2000, warmup=100, rng=3, progress=False
+    )
+    rhat = az.rhat(idata)
+    ess = az.ess(idata, method="bulk")
+    for name in ("x0", "x1"):
+        assert float(rhat[name]) < 1.01
+        assert float(ess[name]) > 2000
+
+
+def test_rhat_flags_chains_stuck_apart():
+    # A bimodal target with modes at +-8 and a tiny frozen proposal: chains started in
+    # different modes never cross, and R-hat must say so.
+    def bimodal(x):
+        return float(np.logaddexp(-0.5 * (x[0] - 8) ** 2, -0.5 * (x[0] + 8) ** 2))
+
+    idata = samplers.run(
+        bimodal,
+        np.array([[8.0], [-8.0], [8.0], [-8.0]]),
+        kernel=rwm.kernel(cov=np.eye(1)),
+        draws=500,
+        warmup=0,
+        rng=4,
+        progress=False,
+    )
+    assert float(az.rhat(idata)["x0"]) > 1.5
+
+
+def test_progress_bar_switches(capsys):
+    _run(progress=False)
+    assert capsys.readouterr().err == ""
+    _run(progress=None)  # stderr is captured, hence not a terminal: no bar
+    assert capsys.readouterr().err == ""
+    _run(progress=True)
+    err = capsys.readouterr().err
+    assert "samplers.run (rwm)" in err and "140/140" in err
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        ({"chains": 0}, ValueError, "`chains` must be >= 1; got 0"),
+        ({"chains": 2.0}, TypeError, "`chains` must be an integer"),
+        ({"draws": 0}, ValueError, "`draws` must be >= 1; got 0"),
+        ({"draws": -5}, ValueError, "`draws` must be >= 1; got -5"),
+        ({"warmup": -1}, ValueError, "`warmup` must be >= 0; got -1"),
+        ({"thin": 0}, ValueError, "`thin` must be >= 1; got 0"),
+        ({"thin": True}, TypeError, "`thin` must be an integer"),
+        ({"kernel": rwm}, TypeError, "`kernel` must be a samplers.base.Kernel"),
+        ({"var_names": ["a"]}, ValueError, "`var_names` must have m = 2 names; got 1"),
+        ({"var_names": ["a", "a"]}, ValueError, "`var_names` must be distinct"),
+        ({"var_names": ["a", 1]}, TypeError, "`var_names` must contain non-empty strings"),
+        ({"var_names": 3}, TypeError, "`var_names` must be a string or a sequence"),
+        ({"progress": "yes"}, TypeError, "`progress` must be a bool or None"),
+    ],
+)
+def test_bad_options(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        _run(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("init", "match"),
+    [
+        (np.array([0.0, np.nan]), r"`init` must be finite; entry \(1,\) is nan"),
+        (np.array([np.inf, 0.0]), r"`init` must be finite; entry \(0,\) is inf"),
+        (np.zeros((3, 2)), r"`init` must have shape \(m,\) or \(chains, m\) = \(2, m\)"),
+        (np.float64(0.0), r"`init` must have shape \(m,\) or \(chains, m\)"),
+        (np.zeros(0), r"`init` must have shape \(m,\) or \(chains, m\)"),
+        ("ab", "`init` must be a real numeric array"),
+    ],
+)
+def test_bad_init(init, match):
+    with pytest.raises(ValueError, match=match):
+        samplers.run(_std_normal, init, kernel=rwm.kernel(), chains=2, progress=False)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_logdensity_not_finite_at_init(bad):
+    def logp(x):
+        return bad if x[0] > 0 else 0.0
+
+    with pytest.raises(ValueError, match=r"chain 1: cannot start .*`logdensity` must be finite"):
+        samplers.run(logp, np.array([[-1.0], [1.0]]), kernel=rwm.kernel(), chains=2, progress=False)
+
+
+def test_logdensity_not_callable():
+    with pytest.raises(TypeError, match="`logdensity` must be callable; got ndarray"):
+        samplers.run(np.zeros(2), np.zeros(2), kernel=rwm.kernel(), progress=False)
+
+
+def test_public_names():
+    import inspect
+
+    import samplers.run  # noqa: F401  (the submodule must not shadow the function)
+
+    assert set(samplers.__all__) >= {"run", "rwm", "independence", "rejection"}
+    assert inspect.isfunction(samplers.run)
+    for module in (samplers.rwm, samplers.independence, samplers.rejection):
+        assert callable(module.init) and callable(module.step) and callable(module.kernel)
+
+
+def test_does_not_import_bingham_bayes():
+    import subprocess
+    import sys
+
+    code = "import sys, samplers; samplers.run; print('bingham_bayes' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
