@@ -1,0 +1,1 @@
+"""Approximations of posteriors: Laplace, variational Bayes, ground truth."""
