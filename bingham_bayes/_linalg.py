@@ -1,0 +1,393 @@
+r"""Private linear-algebra helpers shared by the solvers and the posteriors.
+
+Nothing here validates user input: callers pass finite, symmetric arrays of matching
+shapes (checked once at the public boundary with :mod:`bingham_bayes._validate`).
+
+Contents
+--------
+- :func:`min_generalized_eig`: the smallest generalized eigenpair of a symmetric pair
+  ``(C, S)`` with ``S`` positive **semi**-definite, by exact elimination of the null
+  space of ``S`` (the mixed LS-TLS reduction);
+- :func:`gleser_factor`: the upper-triangular ``E`` with ``E^-T E^-1 = S`` (Theorem 4);
+- :func:`nearest_pd`: the nearest symmetric matrix (Frobenius norm) with eigenvalues at
+  least a floor;
+- :func:`ratio_derivatives`: value, gradient and Hessian of
+  ``f(theta) = t' A t / t' S t`` with ``t = [theta; -1]`` (the B-GTLS log kernel);
+- :func:`damped_newton`: a Levenberg-Marquardt damped Newton maximiser.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "GenEig",
+    "min_generalized_eig",
+    "gleser_factor",
+    "nearest_pd",
+    "extend",
+    "ratio_derivatives",
+    "damped_newton",
+    "NewtonResult",
+    "cholesky_inverse",
+]
+
+#: Eigenvalues of ``S`` at or below this fraction of the largest count as zero.
+NULL_RTOL = 1e-10
+
+
+def extend(theta: np.ndarray) -> np.ndarray:
+    """Return ``t = [theta; -1]`` along the last axis, shape ``(..., m + 1)``."""
+    theta = np.asarray(theta, dtype=np.float64)
+    minus = -np.ones(theta.shape[:-1] + (1,))
+    return np.concatenate([theta, minus], axis=-1)
+
+
+@dataclass(frozen=True)
+class GenEig:
+    """Smallest generalized eigenpair of ``(C, S)``.
+
+    Attributes
+    ----------
+    value : float
+        Smallest finite generalized eigenvalue, ``min t'Ct / t'St``.
+    vector : numpy.ndarray, shape (n,)
+        A minimiser of unit Euclidean norm.
+    next_value : float
+        Second smallest finite generalized eigenvalue (``inf`` when there is none).
+    rank : int
+        Numerical rank of ``S``.
+    """
+
+    value: float
+    vector: np.ndarray
+    next_value: float
+    rank: int
+
+
+def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL_RTOL) -> GenEig:
+    r"""Minimise the generalized Rayleigh quotient :math:`t^T C t / t^T S t`.
+
+    Parameters
+    ----------
+    C : numpy.ndarray, shape (n, n)
+        Symmetric matrix (typically ``D'D``).
+    S : numpy.ndarray, shape (n, n)
+        Symmetric positive semi-definite matrix, not zero.
+    null_rtol : float, optional
+        Eigenvalues of ``S`` at or below ``null_rtol * max eig(S)`` count as zero.
+
+    Returns
+    -------
+    GenEig
+        The smallest finite eigenvalue, its eigenvector, the next eigenvalue and the
+        rank of ``S``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the block of ``C`` on the null space of ``S`` is singular (the zero-variance
+        columns are collinear, so the quotient is 0/0 on a subspace).
+
+    Notes
+    -----
+    Write :math:`S = U_r \Lambda_r U_r^T` with :math:`U_0` spanning its null space and
+    :math:`t = U_r a + U_0 b`. The denominator does not depend on :math:`b`, so the
+    numerator is minimised over :math:`b` exactly, :math:`b = -C_{00}^{-1} C_{0r} a`
+    (the least-squares part of a mixed LS-TLS problem), leaving the positive-definite
+    pencil :math:`(K, \Lambda_r)` with the Schur complement
+    :math:`K = C_{rr} - C_{r0} C_{00}^{-1} C_{0r}`, solved as an ordinary symmetric
+    eigenproblem of :math:`\Lambda_r^{-1/2} K \Lambda_r^{-1/2}`. Directions in the null
+    space of ``S`` have infinite eigenvalues and are never returned.
+    """
+    s, U = np.linalg.eigh(S)
+    top = float(s[-1])
+    keep = s > null_rtol * top
+    r = int(keep.sum())
+    Ur, U0 = U[:, keep], U[:, ~keep]
+    sr = s[keep]
+    Crr = Ur.T @ C @ Ur
+    if r < S.shape[0]:
+        C00 = U0.T @ C @ U0
+        C0r = U0.T @ C @ Ur
+        C00 = 0.5 * (C00 + C00.T)
+        c_eig = np.linalg.eigvalsh(C00)
+        if c_eig[0] <= null_rtol * max(float(np.max(np.abs(np.diag(C)))), np.finfo(float).tiny):
+            raise np.linalg.LinAlgError("C is singular on the null space of S")
+        L = np.linalg.cholesky(C00)
+        W = np.linalg.solve(L, C0r)  # L^-1 C0r
+        K = Crr - W.T @ W
+    else:
+        K = Crr
+    scale = 1.0 / np.sqrt(sr)
+    Kt = K * scale[:, None] * scale[None, :]
+    lam, Z = np.linalg.eigh(0.5 * (Kt + Kt.T))
+    a = Z[:, 0] * scale
+    t = Ur @ a
+    if r < S.shape[0]:
+        b = -np.linalg.solve(L.T, np.linalg.solve(L, C0r @ a))
+        t = t + U0 @ b
+    t = t / np.linalg.norm(t)
+    nxt = float(lam[1]) if lam.shape[0] > 1 else float("inf")
+    return GenEig(float(lam[0]), t, nxt, r)
+
+
+def gleser_factor(S: np.ndarray) -> np.ndarray:
+    r"""Return the upper-triangular ``E`` with :math:`E^{-T} E^{-1} = S` (Theorem 4).
+
+    Parameters
+    ----------
+    S : numpy.ndarray, shape (n, n)
+        Symmetric positive-definite matrix.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        ``E = L^{-T}`` for the Cholesky factor ``S = L L^T``; upper triangular with a
+        positive diagonal.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``S`` is not positive definite.
+    """
+    L = np.linalg.cholesky(S)
+    n = S.shape[0]
+    # E^-1 = L^T (upper); E = (L^T)^-1, computed by a triangular solve.
+    return np.linalg.solve(L.T, np.eye(n))
+
+
+def nearest_pd(A: np.ndarray, floor: float) -> np.ndarray:
+    """Nearest symmetric matrix to ``A`` in Frobenius norm with eigenvalues >= ``floor``.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        Symmetric matrix.
+    floor : float
+        Smallest allowed eigenvalue (``> 0`` for a positive-definite result).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        ``U max(Lambda, floor) U'`` for the eigendecomposition of ``A``: the Frobenius
+        projection onto ``{X = X' : X >= floor I}`` (Higham 1988, shifted).
+    """
+    w, U = np.linalg.eigh(0.5 * (A + A.T))
+    w = np.maximum(w, floor)
+    out = (U * w) @ U.T
+    return 0.5 * (out + out.T)
+
+
+def cholesky_inverse(P: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive-definite matrix via Cholesky (symmetrised).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, n)
+        Symmetric positive-definite matrix.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        ``P^-1``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``P`` is not positive definite.
+    """
+    L = np.linalg.cholesky(P)
+    Li = np.linalg.solve(L, np.eye(P.shape[0]))
+    out = Li.T @ Li
+    return 0.5 * (out + out.T)
+
+
+def ratio_derivatives(
+    theta: np.ndarray, A: np.ndarray, S: np.ndarray, *, order: int = 2
+) -> tuple[np.ndarray, ...]:
+    r"""Value, gradient and Hessian of :math:`f(\theta) = t^T A t / t^T S t`.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray, shape (..., m)
+        Parameter vectors; ``t = [theta; -1]``.
+    A : numpy.ndarray, shape (m + 1, m + 1) or (..., m + 1, m + 1)
+        Symmetric numerator matrix (``Omega``); broadcasts against ``theta``.
+    S : numpy.ndarray, shape (m + 1, m + 1) or (..., m + 1, m + 1)
+        Symmetric denominator matrix (``Sigma``); ``t'St > 0`` is assumed.
+    order : {0, 1, 2}, optional
+        Highest derivative returned.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``f`` of shape ``(...)``, then (``order >= 1``) the gradient ``(..., m)``,
+        then (``order == 2``) the Hessian ``(..., m, m)``.
+
+    Notes
+    -----
+    With :math:`a = t^T A t`, :math:`b = t^T S t`, :math:`g_A = A_{11}\theta - a_{12}`,
+    :math:`g_S = S_{11}\theta - s_{12}` (so that :math:`\nabla a = 2 g_A`):
+
+    .. math::
+
+        \nabla f = \frac{2 g_A}{b} - \frac{2 a g_S}{b^2}, \qquad
+        \nabla^2 f = \frac{2 A_{11}}{b}
+          - \frac{4 (g_A g_S^T + g_S g_A^T)}{b^2}
+          + \frac{8 a\, g_S g_S^T}{b^3} - \frac{2 a S_{11}}{b^2}.
+
+    This is eq. (4.40c) of the thesis with its :math:`\gamma^T - \gamma` read as
+    :math:`\gamma + \gamma^T` (:math:`\gamma(A, S, \theta) = g_A g_S^T`,
+    :math:`\alpha(A, \theta) = a`); it is the Hessian of :math:`f`, so the Laplace
+    precision is :math:`-\nabla^2 f`.
+    """
+    t = extend(theta)
+    At = np.einsum("...ij,...j->...i", A, t)
+    St = np.einsum("...ij,...j->...i", S, t)
+    a = np.einsum("...i,...i->...", t, At)
+    b = np.einsum("...i,...i->...", t, St)
+    f = a / b
+    if order == 0:
+        return (f,)
+    gA = At[..., :-1]
+    gS = St[..., :-1]
+    grad = 2.0 * gA / b[..., None] - 2.0 * (a / b**2)[..., None] * gS
+    if order == 1:
+        return f, grad
+    A11 = A[..., :-1, :-1]
+    S11 = S[..., :-1, :-1]
+    b_ = b[..., None, None]
+    a_ = a[..., None, None]
+    cross = gA[..., :, None] * gS[..., None, :]
+    hess = (
+        2.0 * A11 / b_
+        - 4.0 * (cross + np.swapaxes(cross, -1, -2)) / b_**2
+        + 8.0 * a_ * gS[..., :, None] * gS[..., None, :] / b_**3
+        - 2.0 * a_ * S11 / b_**2
+    )
+    return f, grad, hess
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    """Outcome of :func:`damped_newton`.
+
+    Attributes
+    ----------
+    x : numpy.ndarray, shape (m,)
+        The maximiser found.
+    value : float
+        Objective at ``x``.
+    grad : numpy.ndarray, shape (m,)
+        Gradient at ``x``.
+    hess : numpy.ndarray, shape (m, m)
+        Hessian at ``x``.
+    iterations : int
+        Newton iterations taken.
+    converged : bool
+        Whether the stopping rule was met before ``maxiter``.
+    """
+
+    x: np.ndarray
+    value: float
+    grad: np.ndarray
+    hess: np.ndarray
+    iterations: int
+    converged: bool
+
+
+def damped_newton(
+    fun: Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    *,
+    damping0: float = 1e-10,
+    damping_bounds: tuple[float, float] = (1e-10, 1e10),
+    iota: float = 2.0,
+    xtol: float = 1e-12,
+    gtol: float = 1e-24,
+    maxiter: int = 500,
+) -> NewtonResult:
+    r"""Maximise a smooth function by Levenberg-Marquardt damped Newton steps.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x) -> (value, grad, hess)`` with ``x`` of shape ``(m,)``.
+    x0 : numpy.ndarray, shape (m,)
+        Starting point.
+    damping0 : float, optional
+        Initial damping :math:`\lambda_0` (thesis Sec. 6.2: ``1e-10``).
+    damping_bounds : tuple of float, optional
+        Range of the damping (thesis Sec. 6.2: ``[1e-10, 1e10]``).
+    iota : float, optional
+        Factor by which the damping grows after a rejected step and shrinks after an
+        accepted one (thesis Sec. 6.2: 2).
+    xtol : float, optional
+        Stop when ``|step| <= xtol * (1 + |x|)`` at a point where ``-H`` is positive
+        definite.
+    gtol : float, optional
+        Stop when the Newton decrement ``g' (-H)^-1 g`` is below ``gtol`` times
+        ``1 + |value|`` at a point where ``-H`` is positive definite.
+    maxiter : int, optional
+        Largest number of accepted or rejected trial steps.
+
+    Returns
+    -------
+    NewtonResult
+        The maximiser, its value, gradient and Hessian and convergence information.
+
+    Notes
+    -----
+    A trial step solves :math:`(-H + \lambda s I)\,\delta = g` with
+    :math:`s = \max(1, \mathrm{mean}|\mathrm{diag}\,H|)`; it is accepted when the
+    objective does not decrease. A non-positive-definite damped matrix counts as a
+    rejection, so far from the optimum the method falls back to short gradient steps.
+    Steps that lower the objective by no more than its round-off are accepted, so the
+    iteration ends on the step-size test rather than stalling at the optimum.
+    """
+    lo, hi = damping_bounds
+    lam = float(np.clip(damping0, lo, hi))
+    x = np.array(x0, dtype=np.float64)
+    val, g, H = fun(x)
+    m = x.shape[0]
+    eye = np.eye(m)
+    converged = False
+    it = 0
+    for it in range(1, maxiter + 1):  # noqa: B007 (it is reported)
+        s = max(1.0, float(np.mean(np.abs(np.diag(H)))))
+        negH = -0.5 * (H + H.T)
+        concave = True
+        try:
+            Lc = np.linalg.cholesky(negH)
+            dec = float(g @ np.linalg.solve(Lc.T, np.linalg.solve(Lc, g)))
+            if dec <= gtol * (1.0 + abs(val)):
+                converged = True
+                break
+        except np.linalg.LinAlgError:
+            concave = False
+        try:
+            Lc = np.linalg.cholesky(negH + lam * s * eye)
+        except np.linalg.LinAlgError:
+            if lam >= hi:
+                break
+            lam = min(lam * iota, hi)
+            continue
+        step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
+        if concave and np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
+            converged = True  # a negligible (damped) Newton step at a concave point
+            break
+        x_new = x + step
+        val_new, g_new, H_new = fun(x_new)
+        # accept non-decreasing steps, allowing for round-off in the objective
+        if np.isfinite(val_new) and val_new >= val - 8 * np.finfo(float).eps * abs(val):
+            x, val, g, H = x_new, val_new, g_new, H_new
+            lam = max(lam / iota, lo)
+        else:
+            if lam >= hi:
+                break
+            lam = min(lam * iota, hi)
+    return NewtonResult(x, float(val), g, H, it, converged)

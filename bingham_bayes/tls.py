@@ -1,0 +1,571 @@
+r"""Batch point solvers for errors-in-variables regression: LS, TLS, GTLS.
+
+Data convention (thesis eq. 2.27): ``D`` has one row :math:`d_i = [x_i; y_i]` per
+sample, the output last, shape ``(N, m + 1)``; the parameters :math:`\theta` (shape
+``(m,)``) define the hyperplane :math:`d^T t = 0` with :math:`t = [\theta; -1]`.
+
+- :func:`ls` -- ordinary least squares, ``y ~ X theta``;
+- :func:`tls` -- total least squares by SVD (Theorem 2);
+- :func:`gtls` -- generalized TLS for a noise covariance ``Sigma`` that may be singular
+  (zero-variance columns: LS and mixed LS-TLS are special cases), by the generalized
+  eigenproblem (Theorem 3, eq. 2.38) or Gleser's transformation (Theorem 4); with one
+  covariance per row (heteroscedastic, York-type regression) by damped Newton;
+- :func:`corrected_data` -- the corrected data, i.e. the expectation of the hidden
+  variables given the data and :math:`\theta` (Lemma 1, eq. 4.14);
+- :func:`nearest_pd` -- nearest positive-definite matrix to a numerically semi-definite
+  one (for Gleser's transformation).
+
+No-solution cases raise :class:`NoSolutionError` (a :class:`ValueError`); non-unique
+solutions warn with :class:`NonUniqueSolutionWarning`.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _linalg, _validate
+
+__all__ = [
+    "ls",
+    "tls",
+    "gtls",
+    "corrected_data",
+    "nearest_pd",
+    "NoSolutionError",
+    "NonUniqueSolutionWarning",
+]
+
+#: ``|t_{m+1}| / |t|`` at or below this counts as "no solution" (hyperplane contains
+#: the output axis).
+EXISTENCE_TOL = 1e-12
+
+
+class NoSolutionError(ValueError):
+    """The (G)TLS problem has no solution: the last entry of the minimising vector is 0."""
+
+
+class NonUniqueSolutionWarning(UserWarning):
+    """The solution is not unique (a repeated smallest (generalized) singular value)."""
+
+
+# ---------------------------------------------------------------------- validation
+def _as_data(D: ArrayLike, *, min_rows: int | None = None, name: str = "D") -> np.ndarray:
+    D = _validate.as_finite_array(D, name, ndim=2)
+    if D.shape[1] < 2:
+        raise ValueError(
+            f"`{name}` must have at least 2 columns (m >= 1 regressors and the output "
+            f"last); got shape {D.shape}"
+        )
+    m = D.shape[1] - 1
+    need = m if min_rows is None else min_rows
+    if D.shape[0] < need:
+        raise ValueError(
+            f"`{name}` has {D.shape[0]} row(s), fewer than the {need} needed for "
+            f"{m} parameter(s); got shape {D.shape}"
+        )
+    return D
+
+
+def _as_sigma(Sigma: ArrayLike, n: int, *, name: str = "Sigma") -> np.ndarray:
+    """Validate a PSD, non-zero noise covariance of shape (n, n)."""
+    S = _validate.as_finite_array(Sigma, name)
+    if S.shape != (n, n):
+        raise ValueError(f"`{name}` must have shape ({n}, {n}) to match `D`; got {S.shape}")
+    S = _validate.as_psd_matrix(S, name)
+    if not np.any(S):
+        raise ValueError(f"`{name}` must not be the zero matrix")
+    return S
+
+
+def as_row_sigmas(Sigma: ArrayLike, N: int, n: int, *, name: str = "Sigma") -> np.ndarray:
+    """Validate per-row covariances ``(N, n, n)``: symmetric, PSD, ``t'S_i t > 0``.
+
+    Parameters
+    ----------
+    Sigma : array_like, shape (N, n, n)
+        One covariance per row of the data.
+    N, n : int
+        Expected number of rows and size ``m + 1``.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, n, n)
+        The symmetrised covariances.
+
+    Raises
+    ------
+    ValueError
+        If a covariance is of the wrong shape, non-symmetric, indefinite, or vanishes
+        on some ``t = [theta; -1]`` (its null space has a vector with non-zero last
+        entry, so ``t' Sigma_i t = 0`` for some theta).
+    """
+    S = _validate.as_finite_array(Sigma, name, ndim=3)
+    if S.shape != (N, n, n):
+        raise ValueError(f"`{name}` must have shape ({N}, {n}, {n}) to match `D`; got {S.shape}")
+    scale = np.max(np.abs(S), axis=(1, 2))
+    asym = np.max(np.abs(S - np.swapaxes(S, 1, 2)), axis=(1, 2))
+    bad = np.flatnonzero(asym > _validate.SYMMETRY_RTOL * np.maximum(scale, np.finfo(float).tiny))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"`{name}[{i}]` must be symmetric; largest |a_jk - a_kj| is {asym[i]:.3g}")
+    S = 0.5 * (S + np.swapaxes(S, 1, 2))
+    w, U = np.linalg.eigh(S)
+    top = np.maximum(np.max(np.abs(w), axis=1), np.finfo(float).tiny)
+    neg = np.flatnonzero(w[:, 0] < -1e-10 * top)
+    if neg.size:
+        i = int(neg[0])
+        raise ValueError(
+            f"`{name}[{i}]` must be positive semi-definite; smallest eigenvalue is {w[i, 0]:.3g}"
+        )
+    null = w <= _linalg.NULL_RTOL * top[:, None]
+    # squared length of the projection of e_{m+1} on the null space of each Sigma_i
+    last_in_null = np.sum(np.where(null, U[:, -1, :] ** 2, 0.0), axis=1)
+    bad = np.flatnonzero(last_in_null > 1e-12)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"`{name}[{i}]` vanishes on some t = [theta; -1] (t' Sigma t = 0): its null "
+            "space must lie in the regressor coordinates (an exact output would make the "
+            "kernel singular)"
+        )
+    return S
+
+
+def _check_unique(lo: float, hi: float, scale: float, rtol: float, what: str) -> None:
+    if np.isfinite(hi) and hi - lo <= rtol * max(abs(scale), np.finfo(float).tiny):
+        warnings.warn(
+            f"the solution is not unique: the two smallest {what} are equal within "
+            f"rtol={rtol:g} ({lo:.6g} and {hi:.6g})",
+            NonUniqueSolutionWarning,
+            stacklevel=3,
+        )
+
+
+def _theta_from_t(t: np.ndarray, what: str) -> np.ndarray:
+    if abs(t[-1]) <= EXISTENCE_TOL * np.linalg.norm(t):
+        raise NoSolutionError(
+            f"no {what} solution: the last entry of the minimising vector is "
+            f"{t[-1]:.3g} (the best-fitting hyperplane contains the output axis)"
+        )
+    return -t[:-1] / t[-1]
+
+
+# ---------------------------------------------------------------------- solvers
+def ls(X: ArrayLike, y: ArrayLike) -> np.ndarray:
+    r"""Ordinary least squares :math:`\hat\theta = \arg\min |y - X\theta|^2`.
+
+    Parameters
+    ----------
+    X : array_like, shape (N, m)
+        Regressors (assumed noise-free).
+    y : array_like, shape (N,)
+        Outputs.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        The least-squares solution (minimum-norm when ``X`` is rank deficient).
+
+    Raises
+    ------
+    ValueError
+        For non-finite input, mismatched shapes or fewer rows than parameters.
+
+    Warns
+    -----
+    NonUniqueSolutionWarning
+        If ``X`` is numerically rank deficient.
+    """
+    X = _validate.as_finite_array(X, "X", ndim=2)
+    y = _validate.as_finite_array(y, "y", ndim=1)
+    if y.shape[0] != X.shape[0]:
+        raise ValueError(f"`y` must have {X.shape[0]} entries to match `X`; got shape {y.shape}")
+    if X.shape[0] < X.shape[1]:
+        raise ValueError(f"`X` has {X.shape[0]} row(s), fewer than its {X.shape[1]} parameter(s)")
+    theta, _, rank, _ = np.linalg.lstsq(X, y, rcond=None)
+    if rank < X.shape[1]:
+        warnings.warn(
+            f"the least-squares solution is not unique: `X` has rank {rank} < {X.shape[1]}",
+            NonUniqueSolutionWarning,
+            stacklevel=2,
+        )
+    return theta
+
+
+def tls(D: ArrayLike, *, rtol: float = 1e-10) -> np.ndarray:
+    r"""Total least squares by SVD (Theorem 2).
+
+    Parameters
+    ----------
+    D : array_like, shape (N, m + 1)
+        Data, one row :math:`[x_i; y_i]` per sample, output last; ``N >= m``.
+    rtol : float, optional
+        The solution is reported non-unique when
+        :math:`\sigma_m - \sigma_{m+1} \le \mathrm{rtol}\,\sigma_1`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        :math:`\hat\theta = -v_{12} / v_{22}` for the right singular vector
+        :math:`v = [v_{12}; v_{22}]` of the smallest singular value.
+
+    Raises
+    ------
+    NoSolutionError
+        If :math:`v_{22} = 0` (a ``ValueError``).
+    ValueError
+        For non-finite data or fewer rows than parameters.
+
+    Warns
+    -----
+    NonUniqueSolutionWarning
+        If :math:`\sigma_m = \sigma_{m+1}` within ``rtol``.
+
+    Notes
+    -----
+    Theorem 2 prints :math:`D = V \Sigma V^T`; the SVD is :math:`D = U \Sigma V^T`, and
+    the correction is :math:`D - \hat D = \sigma_{m+1} u_{m+1} v_{m+1}^T`
+    (:func:`corrected_data` with ``Sigma=None`` gives :math:`\hat D`).
+    """
+    D = _as_data(D)
+    n = D.shape[1]
+    _, s, Vt = np.linalg.svd(D, full_matrices=D.shape[0] < n)
+    s = np.concatenate([s, np.zeros(n - s.shape[0])])
+    _check_unique(s[-1], s[-2], s[0], rtol, "singular values")
+    return _theta_from_t(Vt[-1], "TLS")
+
+
+def nearest_pd(A: ArrayLike, *, rtol: float = 1e-10) -> np.ndarray:
+    r"""Nearest symmetric positive-definite matrix (Frobenius norm, eigenvalue floor).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Symmetric (within ``1e-10``) matrix, typically a numerically semi-definite
+        covariance.
+    rtol : float, optional
+        Eigenvalues are raised to at least ``rtol * max|eig(A)|``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        :math:`U \max(\Lambda, \delta) U^T`, the closest matrix to ``A`` in Frobenius
+        norm among symmetric matrices with eigenvalues :math:`\ge \delta`
+        (Higham 1988, with the floor :math:`\delta = \mathrm{rtol} \max|\lambda|`).
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not a finite symmetric matrix, ``A`` is zero, or ``rtol`` is not
+        in (0, 1).
+
+    Notes
+    -----
+    The thesis suggests this for Gleser's transformation of a semi-definite covariance
+    (Sec. 2.8, ref. [130]). The result is only an approximation of the singular problem
+    and :math:`E^{-1}` grows like :math:`\delta^{-1/2}`; :func:`gtls` with
+    ``method="eig"`` solves the singular problem exactly instead.
+
+    References
+    ----------
+    .. [1] N. J. Higham, "Computing a nearest symmetric positive semidefinite matrix",
+       Linear Algebra Appl. 103, 103-118, 1988.
+    """
+    A = _validate.as_symmetric_matrix(A, "A")
+    if not (0.0 < rtol < 1.0):
+        raise ValueError(f"`rtol` must lie in (0, 1); got {rtol!r}")
+    top = float(np.max(np.abs(np.linalg.eigvalsh(A))))
+    if top == 0.0:
+        raise ValueError("`A` must not be the zero matrix")
+    return _linalg.nearest_pd(A, rtol * top)
+
+
+def gtls(
+    D: ArrayLike,
+    Sigma: ArrayLike,
+    *,
+    method: str = "eig",
+    weights: ArrayLike | None = None,
+    rtol: float = 1e-10,
+) -> np.ndarray:
+    r"""Generalized total least squares for noise covariance ``Sigma``.
+
+    Parameters
+    ----------
+    D : array_like, shape (N, m + 1)
+        Data, one row :math:`[x_i; y_i]` per sample, output last.
+    Sigma : array_like, shape (m + 1, m + 1) or (N, m + 1, m + 1)
+        Noise covariance of a row (symmetric positive **semi**-definite, up to scale),
+        or one per row (heteroscedastic). Zero-variance (error-free) columns are
+        allowed: ``diag(0, ..., 0, s^2)`` is least squares, ``diag(0, I)`` mixed LS-TLS.
+    method : {"eig", "gleser"}, optional
+        ``"eig"``: the smallest generalized eigenpair of :math:`(D^T D, \Sigma)`
+        (Theorem 3, eq. 2.38), singular ``Sigma`` handled by exact elimination of its
+        null space. ``"gleser"``: Gleser's transformation (Theorem 4): TLS of
+        :math:`D E` with :math:`E^{-T} E^{-1} = \Sigma`, ``E`` upper triangular;
+        needs ``Sigma > 0`` (see :func:`nearest_pd`). Ignored for per-row ``Sigma``.
+    weights : array_like, shape (N,), optional
+        Non-negative row weights (e.g. forgetting), default 1: the objective is
+        :math:`\sum_i w_i (d_i^T t)^2 / t^T \Sigma_i t`.
+    rtol : float, optional
+        Relative gap below which the two smallest generalized eigenvalues count as
+        equal (non-unique solution).
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        :math:`\hat\theta = -z_{12} / z_{22}` for the minimiser ``z`` of
+        :math:`z^T D^T D z / z^T \Sigma z`; for per-row covariances the minimiser of
+        :math:`\sum_i w_i (d_i^T t)^2 / (t^T \Sigma_i t)` found by damped Newton from the
+        GTLS solution of the average covariance.
+
+    Raises
+    ------
+    NoSolutionError
+        If the minimiser has a zero last entry (a ``ValueError``).
+    ValueError
+        For non-finite data, shape mismatches, a non-symmetric, indefinite or zero
+        ``Sigma``, ``method="gleser"`` with a singular ``Sigma``, collinear error-free
+        columns, or (per-row) a ``Sigma_i`` with ``t' Sigma_i t = 0`` for some theta.
+
+    Warns
+    -----
+    NonUniqueSolutionWarning
+        If the two smallest generalized eigenvalues coincide within ``rtol``, or the
+        heteroscedastic objective is flat at its maximiser.
+
+    Notes
+    -----
+    Gleser (Theorem 4): with :math:`v'` the smallest right singular vector of
+    :math:`DE`, :math:`v = E v'` and :math:`\hat\theta = -v_{12}/v_{22}` (eq. 2.39).
+    Both methods give the same :math:`\hat\theta` for ``Sigma > 0``.
+    """
+    D = _as_data(D)
+    N, n = D.shape
+    S_raw = _validate.as_finite_array(Sigma, "Sigma")
+    w = _as_weights(weights, N)
+    if S_raw.ndim == 3:
+        S = as_row_sigmas(S_raw, N, n)
+        return _gtls_rows(D, S, w, rtol=rtol)
+    S = _as_sigma(S_raw, n)
+    C = (D * w[:, None]).T @ D
+    if method == "eig":
+        return _gtls_eig(C, S, rtol=rtol)
+    if method == "gleser":
+        try:
+            E = _linalg.gleser_factor(S)
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                "`Sigma` must be positive definite for method='gleser'; use "
+                "method='eig' (exact for singular Sigma) or nearest_pd(Sigma)"
+            ) from None
+        Dp = (D * np.sqrt(w)[:, None]) @ E
+        _, s, Vt = np.linalg.svd(Dp, full_matrices=N < n)
+        s = np.concatenate([s, np.zeros(n - s.shape[0])])
+        _check_unique(s[-1] ** 2, s[-2] ** 2, s[-2] ** 2, rtol, "generalized eigenvalues")
+        return _theta_from_t(E @ Vt[-1], "GTLS")
+    raise ValueError(f"`method` must be 'eig' or 'gleser'; got {method!r}")
+
+
+def _as_weights(weights: ArrayLike | None, N: int) -> np.ndarray:
+    if weights is None:
+        return np.ones(N)
+    w = _validate.as_finite_array(weights, "weights", ndim=1)
+    if w.shape != (N,):
+        raise ValueError(f"`weights` must have shape ({N},) to match `D`; got {w.shape}")
+    if np.any(w < 0):
+        raise ValueError(f"`weights` must be non-negative; smallest is {w.min():.3g}")
+    return w
+
+
+def _gtls_eig(C: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
+    try:
+        res = _linalg.min_generalized_eig(C, S)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            "the error-free columns of `D` (the null space of `Sigma`) are linearly "
+            "dependent, so the GTLS problem is degenerate (0/0)"
+        ) from None
+    _check_unique(res.value, res.next_value, res.next_value, rtol, "generalized eigenvalues")
+    return _theta_from_t(res.vector, "GTLS")
+
+
+def _gtls_rows(D: np.ndarray, S: np.ndarray, w: np.ndarray, *, rtol: float) -> np.ndarray:
+    """Heteroscedastic GTLS: maximise ``-1/2 sum w_i (d_i't)^2 / t'S_i t`` by damped Newton."""
+    wsum = float(w.sum())
+    if wsum <= 0:
+        raise ValueError("`weights` must not all be zero")
+    S_bar = np.einsum("n,nij->ij", w, S) / wsum
+    C = (D * w[:, None]).T @ D
+    theta0 = _gtls_eig(C, S_bar, rtol=rtol)
+    res = rows_map(D, S, w, theta0)
+    if not res.converged or np.linalg.eigvalsh(-res.hess)[0] <= 0:
+        warnings.warn(
+            "the heteroscedastic GTLS objective is flat or not concave at the solution "
+            f"found (converged={res.converged}); the solution may not be unique",
+            NonUniqueSolutionWarning,
+            stacklevel=3,
+        )
+    return res.x
+
+
+def rows_map(
+    D: np.ndarray,
+    S: np.ndarray,
+    w: np.ndarray,
+    theta0: np.ndarray,
+    extra=None,
+) -> _linalg.NewtonResult:
+    r"""Damped Newton maximiser of :math:`-\tfrac12 \sum_i w_i (d_i^T t)^2 / t^T S_i t`.
+
+    Parameters
+    ----------
+    D : numpy.ndarray, shape (N, m + 1)
+        Validated data.
+    S : numpy.ndarray, shape (N, m + 1, m + 1)
+        Validated per-row covariances.
+    w : numpy.ndarray, shape (N,)
+        Row weights.
+    theta0 : numpy.ndarray, shape (m,)
+        Starting point.
+    extra : callable, optional
+        ``extra(theta) -> (value, grad, hess)`` added to the objective (a log prior).
+
+    Returns
+    -------
+    NewtonResult
+        See :func:`bingham_bayes._linalg.damped_newton`.
+    """
+
+    def fun(theta):
+        out = rows_derivatives(theta, D, S, w)
+        if extra is not None:
+            e = extra(theta)
+            out = (out[0] + e[0], out[1] + e[1], out[2] + e[2])
+        return out
+
+    return _linalg.damped_newton(fun, theta0)
+
+
+def rows_derivatives(
+    theta: np.ndarray, D: np.ndarray, S: np.ndarray, w: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""Value, gradient, Hessian of :math:`F = -\tfrac12 \sum_i w_i r_i^2 / s_i`.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray, shape (m,)
+        Parameters; :math:`t = [\theta; -1]`, :math:`r_i = d_i^T t`,
+        :math:`s_i = t^T S_i t`.
+    D : numpy.ndarray, shape (N, m + 1)
+        Data.
+    S : numpy.ndarray, shape (N, m + 1, m + 1)
+        Per-row covariances.
+    w : numpy.ndarray, shape (N,)
+        Row weights.
+
+    Returns
+    -------
+    tuple
+        ``(F, grad, hess)`` with shapes ``()``, ``(m,)``, ``(m, m)``.
+
+    Notes
+    -----
+    Each term is :func:`bingham_bayes._linalg.ratio_derivatives` with the rank-one
+    numerator :math:`A_i = -\tfrac12 d_i d_i^T`; with :math:`x_i = d_{i,1:m}` and
+    :math:`g_i = (S_i t)_{1:m}`:
+
+    .. math::
+
+        \nabla F = \sum_i w_i\Big(-\frac{r_i x_i}{s_i} + \frac{r_i^2 g_i}{s_i^2}\Big),
+        \quad
+        \nabla^2 F = \sum_i w_i\Big(-\frac{x_i x_i^T}{s_i}
+          + \frac{2 r_i (x_i g_i^T + g_i x_i^T)}{s_i^2}
+          - \frac{4 r_i^2 g_i g_i^T}{s_i^3} + \frac{r_i^2 S_{i,11}}{s_i^2}\Big).
+    """
+    t = _linalg.extend(theta)
+    r = D @ t
+    St = np.einsum("nij,j->ni", S, t)
+    s = St @ t
+    X = D[:, :-1]
+    g = St[:, :-1]
+    F = -0.5 * float(np.sum(w * r * r / s))
+    grad = -(w * r / s) @ X + (w * r * r / s**2) @ g
+    c2 = w * 2.0 * r / s**2
+    cross = (X * c2[:, None]).T @ g
+    hess = (
+        -(X * (w / s)[:, None]).T @ X
+        + cross
+        + cross.T
+        - 4.0 * (g * (w * r * r / s**3)[:, None]).T @ g
+        + np.einsum("n,nij->ij", w * r * r / s**2, S[:, :-1, :-1])
+    )
+    return F, grad, 0.5 * (hess + hess.T)
+
+
+def corrected_data(D: ArrayLike, theta: ArrayLike, Sigma: ArrayLike | None = None) -> np.ndarray:
+    r"""Corrected data :math:`\hat D`: the expected hidden variables given ``theta``.
+
+    Parameters
+    ----------
+    D : array_like, shape (N, m + 1)
+        Data, output last.
+    theta : array_like, shape (m,)
+        Parameters; :math:`t = [\theta; -1]`.
+    Sigma : array_like, shape (m + 1, m + 1) or (N, m + 1, m + 1), optional
+        Noise covariance (PSD) or one per row; default the identity (TLS, eq. 2.28).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, m + 1)
+        :math:`\hat d_i = d_i - \Sigma t\, (d_i^T t) / (t^T \Sigma t)`, which satisfies
+        :math:`\hat d_i^T t = 0`.
+
+    Raises
+    ------
+    ValueError
+        For bad shapes, non-finite input, an indefinite ``Sigma`` or
+        :math:`t^T \Sigma t = 0`.
+
+    Notes
+    -----
+    This is :math:`E[\bar d_i \mid d_i, \theta]` under a flat prior on the hidden
+    variables (Lemma 1), the Lagrange solution of eq. (4.7). Corrections to the
+    printed thesis:
+
+    - eq. (4.14) drops the vector :math:`t` (printed
+      :math:`d - \Sigma\, d^T t / t^T\Sigma t`); the expectation is
+      :math:`d - \Sigma t\, (d^T t) / (t^T \Sigma t)`, which equals eq. (4.5);
+    - eq. (2.28) gives the *projection onto* :math:`t`,
+      :math:`(d_i^T t / t^T t)\, t`, i.e. the correction :math:`d_i - \hat d_i`; the
+      corrected data is :math:`d_i - t\,(d_i^T t)/(t^T t)`.
+
+    For the TLS solution this equals Theorem 2's
+    :math:`\hat D = D - \sigma_{m+1} u_{m+1} v_{m+1}^T`.
+    """
+    D = _as_data(D, min_rows=0)
+    N, n = D.shape
+    theta = _validate.as_finite_array(theta, "theta", ndim=1)
+    if theta.shape != (n - 1,):
+        raise ValueError(f"`theta` must have shape ({n - 1},) to match `D`; got {theta.shape}")
+    t = _linalg.extend(theta)
+    r = D @ t
+    if Sigma is None:
+        St = np.broadcast_to(t, (N, n))
+    else:
+        S = _validate.as_finite_array(Sigma, "Sigma")
+        if S.ndim == 3:
+            S = as_row_sigmas(S, N, n)
+            St = np.einsum("nij,j->ni", S, t)
+        else:
+            St = np.broadcast_to(_as_sigma(S, n) @ t, (N, n))
+    s = St @ t
+    if np.any(s <= 0):
+        i = int(np.flatnonzero(s <= 0)[0])
+        raise ValueError(f"t' Sigma t must be positive; it is {s[i]:.3g} (row {i}) at `theta`")
+    return D - St * (r / s)[:, None]
