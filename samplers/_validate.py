@@ -23,6 +23,7 @@ __all__ = [
     "as_df",
     "as_int",
     "check_callable",
+    "as_generator",
     "initial_logdensity",
 ]
 
@@ -335,3 +336,32 @@ def step_logdensity(logdensity: Callable[[np.ndarray], float], position: np.ndar
             f"`logdensity` returned +inf at {position}; a log density must be bounded above"
         )
     return value
+
+
+def as_generator(rng: Any, name: str = "rng") -> np.random.Generator:
+    """Return :func:`numpy.random.default_rng` of ``rng``, naming the argument on failure.
+
+    Parameters
+    ----------
+    rng : None, int, array_like of int, numpy.random.SeedSequence, BitGenerator or Generator
+        Seed or generator.
+    name : str, optional
+        Argument name used in error messages.
+
+    Returns
+    -------
+    numpy.random.Generator
+        The generator (``rng`` itself if it is one).
+
+    Raises
+    ------
+    TypeError
+        If ``rng`` cannot seed a generator.
+    """
+    try:
+        return np.random.default_rng(rng)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"`{name}` must be None, a non-negative int seed, a SeedSequence or a "
+            f"numpy.random.Generator; got {type(rng).__name__} {rng!r}"
+        ) from exc

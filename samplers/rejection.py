@@ -148,7 +148,8 @@ def sample(
     Raises
     ------
     TypeError
-        If a function argument is not callable or ``size`` is not an integer.
+        If a function argument is not callable, ``size`` is not an integer, or
+        ``rng`` cannot seed a generator.
     ValueError
         If ``size < 1``, ``log_bound`` is not finite, or a function returns the wrong
         shape.
@@ -182,7 +183,7 @@ def sample(
     if max_proposals is None:
         max_proposals = max(10**7, 1000 * size)
     max_proposals = _validate.as_int(max_proposals, "max_proposals", minimum=1)
-    rng = np.random.default_rng(rng)
+    rng = _validate.as_generator(rng)
 
     accepted: list[np.ndarray] = []
     n_acc = n_prop = 0

@@ -83,8 +83,8 @@ def run(
     Raises
     ------
     TypeError
-        If ``logdensity`` is not callable, ``kernel`` is not a :class:`Kernel`, or a
-        count is not an integer.
+        If ``logdensity`` is not callable, ``kernel`` is not a :class:`Kernel`, a
+        count is not an integer, or ``rng`` cannot seed a generator.
     ValueError
         If ``init`` is non-finite or of the wrong shape, ``logdensity`` is not finite at
         a starting point, ``chains``, ``draws`` or ``thin`` is below 1, ``warmup`` is
@@ -121,7 +121,7 @@ def run(
     if progress is not None and not isinstance(progress, bool | np.bool_):
         raise TypeError(f"`progress` must be a bool or None; got {type(progress).__name__}")
     show = _isatty() if progress is None else bool(progress)
-    rng = np.random.default_rng(rng)
+    rng = _validate.as_generator(rng)
 
     states = []
     for c in range(chains):

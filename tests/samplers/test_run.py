@@ -198,6 +198,8 @@ def test_progress_bar_switches(capsys):
         ({"var_names": ["a", 1]}, TypeError, "`var_names` must contain non-empty strings"),
         ({"var_names": 3}, TypeError, "`var_names` must be a string or a sequence"),
         ({"progress": "yes"}, TypeError, "`progress` must be a bool or None"),
+        ({"rng": "seed"}, TypeError, "`rng` must be None, a non-negative int seed"),
+        ({"rng": -1}, TypeError, "`rng` must be None, a non-negative int seed"),
     ],
 )
 def test_bad_options(kwargs, exc, match):
