@@ -246,3 +246,35 @@ def test_init_rejects_bad_position_and_callable():
         rwm.init(np.zeros((2, 2)), normal_logdensity)
     with pytest.raises(TypeError, match="`logdensity` must be callable"):
         rwm.init(np.zeros(2), 3.0)
+
+
+def test_five_dimensional_normal_from_a_far_start():
+    # Random correlated covariance (scales 0.1 to 10), chains started ~20 sd away: the
+    # adaptation must still find the scale, and the kept draws must have the right
+    # first and second moments.
+    g = np.random.default_rng(5)
+    q, _ = np.linalg.qr(g.standard_normal((5, 5)))
+    cov = q @ np.diag([0.01, 0.3, 1.0, 10.0, 100.0]) @ q.T
+    prec = np.linalg.inv(cov)
+    mean = np.arange(5.0)
+
+    def logp(x):
+        d = x - mean
+        return -0.5 * float(d @ prec @ d)
+
+    starts = mean + 20 * g.standard_normal((4, 5)) * np.sqrt(np.diag(cov))
+    idata = samplers.run(
+        logp,
+        starts,
+        kernel=rwm.kernel(),
+        draws=6000,
+        warmup=4000,
+        rng=15,
+        progress=False,
+        var_names="x",
+    )
+    x = idata.posterior["x"].values
+    for i in range(5):
+        assert_mc_close(x[:, :, i], mean[i])
+        assert_mc_close((x[:, :, i] - mean[i]) ** 2, cov[i, i])
+    assert_mc_close((x[:, :, 0] - mean[0]) * (x[:, :, 4] - mean[4]), cov[0, 4])
