@@ -377,8 +377,9 @@ def damped_newton(
             lam = min(lam * iota, hi)
             continue
         step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
-        if concave and np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
-            converged = True  # a negligible (damped) Newton step at a concave point
+        if np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
+            # a negligible step: the optimum if concave, else a stationary saddle point
+            converged = concave
             break
         x_new = x + step
         val_new, g_new, H_new = fun(x_new)
