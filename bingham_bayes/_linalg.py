@@ -13,6 +13,8 @@ Contents
   least a floor;
 - :func:`ratio_derivatives`: value, gradient and Hessian of
   ``f(theta) = t' A t / t' S t`` with ``t = [theta; -1]`` (the B-GTLS log kernel);
+- :func:`rows_ratio_derivatives`: the same for the heteroscedastic kernel
+  ``-1/2 sum_i w_i (d_i't)^2 / t'S_i t``;
 - :func:`damped_newton`: a Levenberg-Marquardt damped Newton maximiser.
 """
 
@@ -30,6 +32,7 @@ __all__ = [
     "nearest_pd",
     "extend",
     "ratio_derivatives",
+    "rows_ratio_derivatives",
     "damped_newton",
     "NewtonResult",
     "cholesky_inverse",
@@ -270,6 +273,62 @@ def ratio_derivatives(
         - 2.0 * a_ * S11 / b_**2
     )
     return f, grad, hess
+
+
+def rows_ratio_derivatives(
+    theta: np.ndarray, D: np.ndarray, S: np.ndarray, w: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""Value, gradient, Hessian of :math:`F = -\tfrac12 \sum_i w_i r_i^2 / s_i`.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray, shape (m,)
+        Parameters; :math:`t = [\theta; -1]`, :math:`r_i = d_i^T t`,
+        :math:`s_i = t^T S_i t`.
+    D : numpy.ndarray, shape (N, m + 1)
+        Data.
+    S : numpy.ndarray, shape (N, m + 1, m + 1)
+        Per-row covariances.
+    w : numpy.ndarray, shape (N,)
+        Row weights.
+
+    Returns
+    -------
+    tuple
+        ``(F, grad, hess)`` with shapes ``()``, ``(m,)``, ``(m, m)``.
+
+    Notes
+    -----
+    Each term is :func:`ratio_derivatives` with the rank-one
+    numerator :math:`A_i = -\tfrac12 d_i d_i^T`; with :math:`x_i = d_{i,1:m}` and
+    :math:`g_i = (S_i t)_{1:m}`:
+
+    .. math::
+
+        \nabla F = \sum_i w_i\Big(-\frac{r_i x_i}{s_i} + \frac{r_i^2 g_i}{s_i^2}\Big),
+        \quad
+        \nabla^2 F = \sum_i w_i\Big(-\frac{x_i x_i^T}{s_i}
+          + \frac{2 r_i (x_i g_i^T + g_i x_i^T)}{s_i^2}
+          - \frac{4 r_i^2 g_i g_i^T}{s_i^3} + \frac{r_i^2 S_{i,11}}{s_i^2}\Big).
+    """
+    t = extend(theta)
+    r = D @ t
+    St = np.einsum("nij,j->ni", S, t)
+    s = St @ t
+    X = D[:, :-1]
+    g = St[:, :-1]
+    F = -0.5 * float(np.sum(w * r * r / s))
+    grad = -(w * r / s) @ X + (w * r * r / s**2) @ g
+    c2 = w * 2.0 * r / s**2
+    cross = (X * c2[:, None]).T @ g
+    hess = (
+        -(X * (w / s)[:, None]).T @ X
+        + cross
+        + cross.T
+        - 4.0 * (g * (w * r * r / s**3)[:, None]).T @ g
+        + np.einsum("n,nij->ij", w * r * r / s**2, S[:, :-1, :-1])
+    )
+    return F, grad, 0.5 * (hess + hess.T)
 
 
 @dataclass(frozen=True)

@@ -308,7 +308,7 @@ def gtls(
         (Theorem 3, eq. 2.38), singular ``Sigma`` handled by exact elimination of its
         null space. ``"gleser"``: Gleser's transformation (Theorem 4): TLS of
         :math:`D E` with :math:`E^{-T} E^{-1} = \Sigma`, ``E`` upper triangular;
-        needs ``Sigma > 0`` (see :func:`nearest_pd`). Ignored for per-row ``Sigma``.
+        needs ``Sigma > 0`` (see :func:`nearest_pd`). Per-row ``Sigma``: ``"eig"`` only.
     weights : array_like, shape (N,), optional
         Non-negative row weights (e.g. forgetting), default 1: the objective is
         :math:`\sum_i w_i (d_i^T t)^2 / t^T \Sigma_i t`.
@@ -350,6 +350,8 @@ def gtls(
     S_raw = _validate.as_finite_array(Sigma, "Sigma")
     w = _as_weights(weights, N)
     if S_raw.ndim == 3:
+        if method != "eig":
+            raise ValueError(f"per-row `Sigma` supports only method='eig'; got {method!r}")
         S = as_row_sigmas(S_raw, N, n)
         return _gtls_rows(D, S, w, rtol=rtol)
     S = _as_sigma(S_raw, n)
@@ -403,7 +405,7 @@ def _gtls_rows(D: np.ndarray, S: np.ndarray, w: np.ndarray, *, rtol: float) -> n
     S_bar = np.einsum("n,nij->ij", w, S) / wsum
     C = (D * w[:, None]).T @ D
     theta0 = _gtls_eig(C, S_bar, rtol=rtol)
-    res = rows_map(D, S, w, theta0)
+    res = _linalg.damped_newton(lambda th: _linalg.rows_ratio_derivatives(th, D, S, w), theta0)
     if not res.converged or np.linalg.eigvalsh(-res.hess)[0] <= 0:
         warnings.warn(
             "the heteroscedastic GTLS objective is flat or not concave at the solution "
@@ -412,100 +414,6 @@ def _gtls_rows(D: np.ndarray, S: np.ndarray, w: np.ndarray, *, rtol: float) -> n
             stacklevel=3,
         )
     return res.x
-
-
-def rows_map(
-    D: np.ndarray,
-    S: np.ndarray,
-    w: np.ndarray,
-    theta0: np.ndarray,
-    extra=None,
-) -> _linalg.NewtonResult:
-    r"""Damped Newton maximiser of :math:`-\tfrac12 \sum_i w_i (d_i^T t)^2 / t^T S_i t`.
-
-    Parameters
-    ----------
-    D : numpy.ndarray, shape (N, m + 1)
-        Validated data.
-    S : numpy.ndarray, shape (N, m + 1, m + 1)
-        Validated per-row covariances.
-    w : numpy.ndarray, shape (N,)
-        Row weights.
-    theta0 : numpy.ndarray, shape (m,)
-        Starting point.
-    extra : callable, optional
-        ``extra(theta) -> (value, grad, hess)`` added to the objective (a log prior).
-
-    Returns
-    -------
-    NewtonResult
-        See :func:`bingham_bayes._linalg.damped_newton`.
-    """
-
-    def fun(theta):
-        out = rows_derivatives(theta, D, S, w)
-        if extra is not None:
-            e = extra(theta)
-            out = (out[0] + e[0], out[1] + e[1], out[2] + e[2])
-        return out
-
-    return _linalg.damped_newton(fun, theta0)
-
-
-def rows_derivatives(
-    theta: np.ndarray, D: np.ndarray, S: np.ndarray, w: np.ndarray
-) -> tuple[float, np.ndarray, np.ndarray]:
-    r"""Value, gradient, Hessian of :math:`F = -\tfrac12 \sum_i w_i r_i^2 / s_i`.
-
-    Parameters
-    ----------
-    theta : numpy.ndarray, shape (m,)
-        Parameters; :math:`t = [\theta; -1]`, :math:`r_i = d_i^T t`,
-        :math:`s_i = t^T S_i t`.
-    D : numpy.ndarray, shape (N, m + 1)
-        Data.
-    S : numpy.ndarray, shape (N, m + 1, m + 1)
-        Per-row covariances.
-    w : numpy.ndarray, shape (N,)
-        Row weights.
-
-    Returns
-    -------
-    tuple
-        ``(F, grad, hess)`` with shapes ``()``, ``(m,)``, ``(m, m)``.
-
-    Notes
-    -----
-    Each term is :func:`bingham_bayes._linalg.ratio_derivatives` with the rank-one
-    numerator :math:`A_i = -\tfrac12 d_i d_i^T`; with :math:`x_i = d_{i,1:m}` and
-    :math:`g_i = (S_i t)_{1:m}`:
-
-    .. math::
-
-        \nabla F = \sum_i w_i\Big(-\frac{r_i x_i}{s_i} + \frac{r_i^2 g_i}{s_i^2}\Big),
-        \quad
-        \nabla^2 F = \sum_i w_i\Big(-\frac{x_i x_i^T}{s_i}
-          + \frac{2 r_i (x_i g_i^T + g_i x_i^T)}{s_i^2}
-          - \frac{4 r_i^2 g_i g_i^T}{s_i^3} + \frac{r_i^2 S_{i,11}}{s_i^2}\Big).
-    """
-    t = _linalg.extend(theta)
-    r = D @ t
-    St = np.einsum("nij,j->ni", S, t)
-    s = St @ t
-    X = D[:, :-1]
-    g = St[:, :-1]
-    F = -0.5 * float(np.sum(w * r * r / s))
-    grad = -(w * r / s) @ X + (w * r * r / s**2) @ g
-    c2 = w * 2.0 * r / s**2
-    cross = (X * c2[:, None]).T @ g
-    hess = (
-        -(X * (w / s)[:, None]).T @ X
-        + cross
-        + cross.T
-        - 4.0 * (g * (w * r * r / s**3)[:, None]).T @ g
-        + np.einsum("n,nij->ij", w * r * r / s**2, S[:, :-1, :-1])
-    )
-    return F, grad, 0.5 * (hess + hess.T)
 
 
 def corrected_data(D: ArrayLike, theta: ArrayLike, Sigma: ArrayLike | None = None) -> np.ndarray:

@@ -505,7 +505,7 @@ class BGTLSPosterior:
         else:
             D, S, w = self._rows
             flat = theta.reshape(-1, self._m)
-            parts = [_tls.rows_derivatives(th, D, S, w) for th in flat]
+            parts = [_linalg.rows_ratio_derivatives(th, D, S, w) for th in flat]
             out = (
                 np.array([p[0] for p in parts]).reshape(theta.shape[:-1]),
                 np.array([p[1] for p in parts]).reshape(theta.shape),
