@@ -36,6 +36,7 @@ __all__ = [
     "damped_newton",
     "NewtonResult",
     "cholesky_inverse",
+    "weighted_gram",
 ]
 
 #: Eigenvalues of ``S`` at or below this fraction of the largest count as zero.
@@ -136,6 +137,28 @@ def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL
     t = t / np.linalg.norm(t)
     nxt = float(lam[1]) if lam.shape[0] > 1 else float("inf")
     return GenEig(float(lam[0]), t, nxt, r)
+
+
+def weighted_gram(D: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+    """Return ``sum_i w_i d_i d_i'`` (``D' diag(w) D``), without a copy when ``w`` is all ones.
+
+    Parameters
+    ----------
+    D : numpy.ndarray, shape (N, n)
+        Rows ``d_i``.
+    w : numpy.ndarray, shape (N,), optional
+        Row weights; ``None`` means 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        The symmetric weighted Gram matrix.
+    """
+    if w is None or np.all(w == 1.0):
+        G = D.T @ D
+    else:
+        G = (D * w[:, None]).T @ D
+    return 0.5 * (G + G.T)
 
 
 def gleser_factor(S: np.ndarray) -> np.ndarray:

@@ -355,7 +355,7 @@ def gtls(
         S = as_row_sigmas(S_raw, N, n)
         return _gtls_rows(D, S, w, rtol=rtol)
     S = _as_sigma(S_raw, n)
-    C = (D * w[:, None]).T @ D
+    C = _linalg.weighted_gram(D, w)
     if method == "eig":
         return _gtls_eig(C, S, rtol=rtol)
     if method == "gleser":
@@ -403,7 +403,7 @@ def _gtls_rows(D: np.ndarray, S: np.ndarray, w: np.ndarray, *, rtol: float) -> n
     if wsum <= 0:
         raise ValueError("`weights` must not all be zero")
     S_bar = np.einsum("n,nij->ij", w, S) / wsum
-    C = (D * w[:, None]).T @ D
+    C = _linalg.weighted_gram(D, w)
     theta0 = _gtls_eig(C, S_bar, rtol=rtol)
     res = _linalg.damped_newton(lambda th: _linalg.rows_ratio_derivatives(th, D, S, w), theta0)
     if not res.converged or np.linalg.eigvalsh(-res.hess)[0] <= 0:

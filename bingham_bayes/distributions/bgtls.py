@@ -320,7 +320,7 @@ class BGTLSPosterior:
                 )
             S = _tls.as_row_sigmas(S_raw, N, n)
             return cls._from_rows(D, S, w, prior=normal, n=N, neff=neff, forgetting=lam)
-        Omega = lam**N * Phi - 0.5 * (D * w[:, None]).T @ D
+        Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
         return cls(Omega, S_raw, prior=normal, n_samples=N, effective_samples=neff, forgetting=lam)
 
     def update(
@@ -380,7 +380,7 @@ class BGTLSPosterior:
                         "`Sigma_new` must equal `Sigma` for a homoscedastic posterior "
                         "(Theorem 5: time-invariant Sigma); build a per-row posterior instead"
                     )
-            Omega = decay * self._Omega - 0.5 * (D * w_new[:, None]).T @ D
+            Omega = decay * self._Omega - 0.5 * _linalg.weighted_gram(D, w_new)
             out = type(self).__new__(type(self))
             out._init(
                 prior=self._prior, n=self._n + M, neff=neff, forgetting=self._forgetting, m=self._m
@@ -611,7 +611,7 @@ class BGTLSPosterior:
             if D.shape[0] >= m and float(w.sum()) > 0:
                 S_bar = np.einsum("n,nij->ij", w, S) / float(w.sum())
                 try:
-                    theta0 = _tls._gtls_eig((D * w[:, None]).T @ D, S_bar, rtol=1e-10)
+                    theta0 = _tls._gtls_eig(_linalg.weighted_gram(D, w), S_bar, rtol=1e-10)
                 except ValueError:
                     if self._prior is None:
                         raise
