@@ -74,11 +74,12 @@ def run(
     Returns
     -------
     arviz.InferenceData
-        ``posterior``: the kept draws, dims ``(chain, draw)`` (plus one dim for a
-        vector variable). ``sample_stats``: ``lp`` (log density of each draw) and the
-        fields of the kernel's ``Info`` at each kept step (``accepted``,
-        ``acceptance_rate`` for the Metropolis kernels, ``n_proposals`` for rejection).
-        Attributes: ``kernel``, ``warmup``, ``thin``.
+        (``xarray.DataTree``, its successor, with ArviZ >= 1.) ``posterior``: the kept
+        draws, dims ``(chain, draw)`` (plus one dim for a vector variable).
+        ``sample_stats``: ``lp`` (log density of each draw) and the fields of the kernel's
+        ``Info`` at each kept step (``accepted``, ``acceptance_rate`` for the Metropolis
+        kernels, ``n_proposals`` for rejection). Attributes: ``kernel``, ``warmup``,
+        ``thin``.
 
     Raises
     ------
@@ -224,6 +225,13 @@ def _to_inference_data(
     with warnings.catch_warnings():
         # ArviZ guesses at a layout mistake when chains > draws; ours is (chain, draw).
         warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
+        warnings.filterwarnings("ignore", message="Found chain dimension", category=UserWarning)
+        if int(az.__version__.split(".")[0]) >= 1:
+            # ArviZ 1.x (Python >= 3.12): from_dict takes {group: {name: array}} and
+            # returns an xarray.DataTree; its `attrs` argument is per group.
+            out = az.from_dict({"posterior": posterior, "sample_stats": sample_stats}, dims=dims)
+            out.attrs.update(attrs)
+            return out
         return az.from_dict(posterior=posterior, sample_stats=sample_stats, dims=dims, attrs=attrs)
 
 

@@ -23,6 +23,13 @@ def _std_normal(x):
     return -0.5 * float(x @ x)
 
 
+def _groups(idata) -> set[str]:
+    groups = idata.groups
+    if callable(groups):  # InferenceData.groups()
+        return set(groups())
+    return {g.strip("/") for g in groups if g != "/"}  # DataTree.groups: paths
+
+
 def _run(**kw):
     args = dict(kernel=rwm.kernel(), chains=2, draws=50, warmup=20, rng=0, progress=False)
     return samplers.run(_std_normal, np.zeros(2), **(args | kw))
@@ -41,8 +48,9 @@ def test_inference_data_layout():
         progress=False,
         var_names=["slope", "offset"],
     )
-    assert isinstance(idata, az.InferenceData)
-    assert set(idata.groups()) == {"posterior", "sample_stats"}
+    if int(az.__version__.split(".")[0]) < 1:  # 1.x returns an xarray.DataTree
+        assert isinstance(idata, az.InferenceData)
+    assert _groups(idata) == {"posterior", "sample_stats"}
     assert list(idata.posterior.data_vars) == ["slope", "offset"]
     assert idata.posterior["slope"].dims == ("chain", "draw")
     assert idata.posterior["slope"].shape == (3, 120)
