@@ -334,7 +334,13 @@ def step(
         If no proposal was accepted within ``max_proposals``.
     """
     for n in range(1, max_proposals + 1):
-        x = np.asarray(proposal_sample(rng, 1), dtype=np.float64).reshape(state.position.shape)
+        x = np.asarray(proposal_sample(rng, 1), dtype=np.float64)
+        if x.size != state.position.size:
+            raise ValueError(
+                f"`proposal_sample(rng, 1)` must return shape (1, {state.position.size}); "
+                f"got shape {x.shape}"
+            )
+        x = x.reshape(state.position.shape)
         lp = _validate.step_logdensity(logdensity, x)
         if lp == -math.inf:
             continue

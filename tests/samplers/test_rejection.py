@@ -217,3 +217,12 @@ def test_kernel_step_envelope_error_and_give_up(rng):
         )
     with pytest.raises(TypeError, match="`proposal_sample` must be callable"):
         rejection.kernel(proposal_sample=None, proposal_logpdf=_std_normal_logpdf, log_bound=0.0)
+    with pytest.raises(ValueError, match=r"`proposal_sample\(rng, 1\)` must return shape \(1, 1\)"):
+        rejection.step(
+            rng,
+            state,
+            lambda x: 0.0,
+            proposal_sample=lambda g, n: g.random((n, 2)),
+            proposal_logpdf=_std_normal_logpdf,
+            log_bound=0.0,
+        )
