@@ -309,8 +309,11 @@ class BGTLSPosterior:
                     f"`prior` (Phi_p) must have shape ({n}, {n}) to match `D`; got {Phi.shape}"
                 )
             Phi = -_validate.as_psd_matrix(-Phi, "-prior (Phi_p must be negative semi-definite)")
-        w = lam ** np.arange(N - 1, -1, -1, dtype=np.float64)
-        neff = float(w.sum())
+        if lam == 1.0:
+            w, neff = None, float(N)
+        else:
+            w = lam ** np.arange(N - 1, -1, -1, dtype=np.float64)
+            neff = float(w.sum())
         S_raw = _validate.as_finite_array(Sigma, "Sigma")
         if S_raw.ndim == 3:
             if prior is not None and normal is None:
@@ -319,6 +322,7 @@ class BGTLSPosterior:
                     "pass a Normal prior or prepend the prior samples as rows"
                 )
             S = _tls.as_row_sigmas(S_raw, N, n)
+            w = np.ones(N) if w is None else w
             return cls._from_rows(D, S, w, prior=normal, n=N, neff=neff, forgetting=lam)
         Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
         return cls(Omega, S_raw, prior=normal, n_samples=N, effective_samples=neff, forgetting=lam)
@@ -367,7 +371,7 @@ class BGTLSPosterior:
             raise ValueError(f"`D_new` must have shape (M, {n}); got {np.shape(D_new)}")
         lam = self._forgetting if forgetting is None else _validate.as_forgetting(forgetting)
         M = D.shape[0]
-        w_new = lam ** np.arange(M - 1, -1, -1, dtype=np.float64)
+        w_new = lam ** np.arange(M - 1, -1, -1, dtype=np.float64) if lam < 1.0 else np.ones(M)
         decay = lam**M
         neff = decay * self._neff + float(w_new.sum())
         if self._rows is None:
@@ -601,20 +605,26 @@ class BGTLSPosterior:
                 return _tls._gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
             theta0 = None
             if np.any(self._Omega):
-                try:
-                    theta0 = _tls._gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
-                except ValueError:
-                    theta0 = None
+                # only a starting point: its non-uniqueness is the prior's to resolve
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", _tls.NonUniqueSolutionWarning)
+                    try:
+                        theta0 = _tls._gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
+                    except ValueError:
+                        theta0 = None
         else:
             D, S, w = self._rows
             theta0 = None
             if D.shape[0] >= m and float(w.sum()) > 0:
                 S_bar = np.einsum("n,nij->ij", w, S) / float(w.sum())
-                try:
-                    theta0 = _tls._gtls_eig(_linalg.weighted_gram(D, w), S_bar, rtol=1e-10)
-                except ValueError:
-                    if self._prior is None:
-                        raise
+                with warnings.catch_warnings():
+                    if self._prior is not None:
+                        warnings.simplefilter("ignore", _tls.NonUniqueSolutionWarning)
+                    try:
+                        theta0 = _tls._gtls_eig(_linalg.weighted_gram(D, w), S_bar, rtol=1e-10)
+                    except ValueError:
+                        if self._prior is None:
+                            raise
         starts = [
             s for s in (theta0, None if self._prior is None else self._prior.mean) if s is not None
         ]
