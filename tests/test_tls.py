@@ -16,6 +16,8 @@ import warnings
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import optimize
 
 from bingham_bayes import tls as T
@@ -111,6 +113,24 @@ def test_gtls_eig_gleser_and_lapack_agree(m):
     np.testing.assert_allclose(T.gtls(D, S), ref, rtol=1e-9)
     np.testing.assert_allclose(T.gtls(D, S, method="gleser"), ref, rtol=1e-9)
     np.testing.assert_allclose(T.gtls(D, S), _objective_min(D, S, theta), rtol=1e-6, atol=1e-8)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.floats(1e-3, 1e3))
+def test_gtls_affine_equivariance_and_scale_invariance(seed, m, c):
+    # x -> A x maps theta -> A^-T theta when D -> D M', Sigma -> M Sigma M',
+    # M = blockdiag(A, 1); scaling Sigma or D leaves theta unchanged
+    rng = np.random.default_rng(seed)
+    S = _random_spd(rng, m + 1)
+    D = _data(rng, 60, rng.normal(size=m), S)
+    A = rng.normal(size=(m, m)) + 2 * np.eye(m)
+    M = np.eye(m + 1)
+    M[:m, :m] = A
+    base = T.gtls(D, S)
+    np.testing.assert_allclose(
+        T.gtls(D @ M.T, M @ S @ M.T), np.linalg.solve(A.T, base), rtol=1e-7, atol=1e-9
+    )
+    np.testing.assert_allclose(T.gtls(c * D, S / c), base, rtol=1e-8, atol=1e-10)
 
 
 def test_gtls_scaled_identity_is_tls():

@@ -182,6 +182,28 @@ class Normal:
     def _log_det(self) -> float:
         return 2.0 * float(np.sum(np.log(np.diag(self._L))))
 
+    def log_normalizer(self) -> float:
+        r"""Log normalising constant of the kernel.
+
+        The kernel is :math:`\exp(-\tfrac12 (x-\mu)^T\Sigma^{-1}(x-\mu))`.
+
+        Returns
+        -------
+        float
+            :math:`\tfrac12 (m \log 2\pi + \log\det\Sigma)` (Lebesgue measure).
+        """
+        return 0.5 * (self.dim * _LOG_2PI + self._log_det)
+
+    def laplace(self) -> Normal:
+        """Laplace approximation, exact for a normal: the distribution itself.
+
+        Returns
+        -------
+        Normal
+            ``self`` (immutable).
+        """
+        return self
+
     def logpdf(self, x: ArrayLike) -> np.ndarray | float:
         """Log density w.r.t. Lebesgue measure.
 

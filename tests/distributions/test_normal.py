@@ -33,6 +33,9 @@ def test_logpdf_entropy_vs_scipy(mean, cov):
     assert q.logpdf(x).shape == (7, 3)
     np.testing.assert_allclose(q.pdf(x[0, 0]), ref.pdf(x[0, 0]), rtol=1e-12)
     np.testing.assert_allclose(q.entropy(), ref.entropy(), rtol=1e-12)
+    # log normaliser: logpdf(mean) = -log c
+    np.testing.assert_allclose(q.log_normalizer(), -ref.logpdf(mean), rtol=1e-12)
+    assert q.laplace() is q
     assert q.space == "R^m, Lebesgue measure"
 
 
