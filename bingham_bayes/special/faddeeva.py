@@ -43,16 +43,20 @@ import torch
 from numpy.typing import ArrayLike
 from scipy import special
 
+_INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
+
 __all__ = ["wofz", "wofz_weideman", "weideman_coefficients", "DEFAULT_N", "WEIDEMAN_RTOL"]
 
 #: Default number of terms of Weideman's approximation. Measured maximum relative error
-#: vs ``scipy.special.wofz`` over the upper half plane: 4.3e-7 (n = 16), 4.2e-10 (24),
-#: 3.1e-13 (32), 1.9e-14 (36); more terms do not improve on round-off (1.8e-14 at 40-64).
+#: vs ``scipy.special.wofz`` on the upper-half-plane grid of the tests: 4.3e-7 (n = 16),
+#: 4.2e-10 (24), 3.1e-13 (32), 1.0e-14 (36); more terms only reach round-off (6.6e-15 at
+#: n = 40, 48, 64) at a higher cost.
 DEFAULT_N = 36
 
 #: Documented bound on the maximum relative error ``|w_n(z) - w(z)| / |w(z)|`` of
 #: :func:`wofz_weideman` with ``n = DEFAULT_N`` in the closed upper half plane, asserted
-#: in ``tests/special/test_faddeeva.py`` (measured: 1.9e-14).
+#: in ``tests/special/test_faddeeva.py`` (measured: 1.0e-14 on its grid, 2.1e-14 on 1e4
+#: random points of ``benchmarks/bench_faddeeva.py``).
 WEIDEMAN_RTOL = 1e-13
 
 
@@ -143,15 +147,98 @@ def weideman_coefficients(n: int) -> tuple[float, tuple[float, ...]]:
     return scale, tuple(float(c) for c in a[1 : n + 1][::-1])
 
 
-def _weideman_upper(z: torch.Tensor, n: int) -> torch.Tensor:
-    """Weideman's rational approximation, valid for ``Im z >= 0``."""
+#: Elements per chunk of the fast (in-place) kernel: 2**16 complex128 values are 1 MiB,
+#: so the Horner loop runs in cache (measured 30x faster than whole-array temporaries
+#: at 1e6 points on the project's CPUs).
+_CHUNK = 1 << 16
+
+
+def _upper_plain(z: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``w`` and ``w'`` of the approximation for ``Im z >= 0``, out-of-place torch ops.
+
+    Differentiable by autograd (used for double backward).
+    """
     scale, coeffs = weideman_coefficients(n)
     den = scale - 1j * z
     big_z = (scale + 1j * z) / den
     p = torch.full_like(z, coeffs[0])
+    dp = torch.zeros_like(z)
     for c in coeffs[1:]:
+        dp = dp * big_z + p
         p = p * big_z + c
-    return 2.0 * p / den**2 + (1.0 / math.sqrt(math.pi)) / den
+    # d/dz: dZ/dz = 2iL / den^2, d den/dz = -i.
+    w = 2.0 * p / den**2 + _INV_SQRT_PI / den
+    dw = 1j * (4.0 * scale * dp / den**4 + 4.0 * p / den**3 + _INV_SQRT_PI / den**2)
+    return w, dw
+
+
+def _upper_fast(z: torch.Tensor, n: int, *, derivative: bool) -> tuple[torch.Tensor, ...]:
+    """As :func:`_upper_plain` for a flat tensor, in place and in cache-sized chunks."""
+    scale, coeffs = weideman_coefficients(n)
+    w = torch.empty_like(z)
+    dw = torch.empty_like(z) if derivative else None
+    for start in range(0, z.numel(), _CHUNK):
+        zc = z[start : start + _CHUNK]
+        den = (1j * zc).neg_().add_(scale)
+        big_z = (1j * zc).add_(scale).div_(den)
+        p = torch.full_like(zc, coeffs[0])
+        if derivative:
+            dp = torch.zeros_like(zc)
+            for c in coeffs[1:]:
+                dp.mul_(big_z).add_(p)
+                p.mul_(big_z).add_(c)
+        else:
+            for c in coeffs[1:]:
+                p.mul_(big_z).add_(c)
+        inv_den = den.reciprocal_()
+        if derivative:
+            inv2 = inv_den * inv_den
+            # i (4 L dp / den^4 + 4 p / den^3 + 1 / (sqrt(pi) den^2))
+            d = dp.mul_(4.0 * scale).mul_(inv2).add_(p * (4.0 * inv_den)).mul_(inv2)
+            d.add_(inv2 * _INV_SQRT_PI)
+            dw[start : start + _CHUNK] = d.mul_(1j)
+        w[start : start + _CHUNK] = p.mul_(2.0).mul_(inv_den).add_(_INV_SQRT_PI).mul_(inv_den)
+    return (w, dw) if derivative else (w,)
+
+
+def _values(z: torch.Tensor, n: int, *, derivative: bool) -> tuple[torch.Tensor, ...]:
+    """``w`` (and ``w'``) on the whole plane; lower half by reflection. ``z`` flat."""
+    lower = z.imag < 0
+    zu = torch.where(lower, -z, z)
+    if torch.is_grad_enabled():
+        w, dw = _upper_plain(zu, n)
+        out = (w, dw) if derivative else (w,)
+    else:
+        out = _upper_fast(zu, n, derivative=derivative)
+    if not bool(lower.any()):
+        return out
+    # w(z) = 2 exp(-z^2) - w(-z), w'(z) = -4 z exp(-z^2) + w'(-z). Upper-half entries see
+    # exp(0), so that no inf / NaN enters the unselected branch (and its gradient).
+    z_low = torch.where(lower, z, torch.zeros_like(z))
+    e = torch.exp(-(z_low**2))
+    w = torch.where(lower, 2.0 * e - out[0], out[0])
+    if not derivative:
+        return (w,)
+    return w, torch.where(lower, out[1] - 4.0 * z_low * e, out[1])
+
+
+class _Weideman(torch.autograd.Function):
+    """Autograd wrapper: fast forward, exact derivative of the rational approximation."""
+
+    @staticmethod
+    def forward(ctx, z: torch.Tensor, n: int) -> torch.Tensor:  # noqa: D102
+        ctx.n = n
+        ctx.save_for_backward(z)
+        with torch.no_grad():
+            return _values(z.reshape(-1), n, derivative=False)[0].reshape(z.shape)
+
+    @staticmethod
+    def backward(ctx, grad_out: torch.Tensor) -> tuple[torch.Tensor, None]:  # noqa: D102
+        (z,) = ctx.saved_tensors
+        # Out-of-place (differentiable) path when a graph is being built (double backward).
+        dw = _values(z.reshape(-1), ctx.n, derivative=True)[1].reshape(z.shape)
+        # Holomorphic w: torch's convention for the vector-Jacobian product is g * conj(w').
+        return grad_out * dw.conj(), None
 
 
 def wofz_weideman(z: ArrayLike | torch.Tensor, *, n: int = DEFAULT_N) -> torch.Tensor:
@@ -188,7 +275,7 @@ def wofz_weideman(z: ArrayLike | torch.Tensor, *, n: int = DEFAULT_N) -> torch.T
     :math:`\operatorname{Im} z \in \{0\} \cup [10^{-8}, 10^3]`):
 
     * Closed upper half plane :math:`\operatorname{Im} z \ge 0`: the approximation
-      itself. Bound ``WEIDEMAN_RTOL = 1e-13`` for ``n = 36`` (measured 1.9e-14); for
+      itself. Bound ``WEIDEMAN_RTOL = 1e-13`` for ``n = 36`` (measured 1.0e-14); for
       other ``n`` see ``DEFAULT_N``. The bound is on the complex value: where
       :math:`|\operatorname{Re} w| \ll |\operatorname{Im} w|` (near the real axis at
       large :math:`|\operatorname{Re} z|`) the real part alone is only accurate to
@@ -221,11 +308,7 @@ def wofz_weideman(z: ArrayLike | torch.Tensor, *, n: int = DEFAULT_N) -> torch.T
                 f"`z` must be a numeric (complex) array or tensor; got {type(z).__name__}"
             ) from exc
     weideman_coefficients(n)  # validates n
-    lower = zt.imag < 0
-    w_up = _weideman_upper(torch.where(lower, -zt, zt), n)
-    if not bool(lower.any()):
-        return w_up
-    # Reflection on the lower half plane only; upper-half entries see exp(0) so that no
-    # inf / NaN enters the unselected branch (which would poison the gradients).
-    z_low = torch.where(lower, zt, torch.zeros_like(zt))
-    return torch.where(lower, 2.0 * torch.exp(-(z_low**2)) - w_up, w_up)
+    if zt.requires_grad and torch.is_grad_enabled():
+        return _Weideman.apply(zt, n)
+    with torch.no_grad():
+        return _values(zt.reshape(-1), n, derivative=False)[0].reshape(zt.shape)

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special
 
+from bingham_bayes.special import faddeeva
 from bingham_bayes.special.faddeeva import (
     DEFAULT_N,
     WEIDEMAN_RTOL,
@@ -170,6 +171,36 @@ def test_weideman_autograd_matches_derivative_identity() -> None:
     np.testing.assert_allclose(dim_dx.numpy(), wp.imag, rtol=0, atol=1e-12 * scale.max())
     np.testing.assert_allclose(dre_dy.numpy(), -wp.imag, rtol=0, atol=1e-12 * scale.max())
     assert np.max(np.abs(dre_dx.numpy() - wp.real) / scale) < 1e-12
+
+
+def test_weideman_second_derivative_by_double_backward() -> None:
+    # w'' = -2 w - 2 z w' (differentiate the identity), with scipy's w.
+    zs = np.array([0.4 + 0.3j, -1.5 + 2.0j, 3.0 + 0.01j, 0.7 - 0.6j, -2.2 - 0.3j])
+    x = torch.tensor(zs.real, dtype=torch.float64, requires_grad=True)
+    y = torch.tensor(zs.imag, dtype=torch.float64)
+    w = wofz_weideman(torch.complex(x, y))
+    (d1,) = torch.autograd.grad(w.real.sum(), (x,), create_graph=True)
+    (d2,) = torch.autograd.grad(d1.sum(), (x,))
+    wv = special.wofz(zs)
+    wp = 2j / math.sqrt(math.pi) - 2.0 * zs * wv
+    wpp = -2.0 * wv - 2.0 * zs * wp
+    np.testing.assert_allclose(d2.numpy(), wpp.real, rtol=1e-11, atol=1e-13)
+
+
+def test_fast_kernel_equals_differentiable_kernel() -> None:
+    # The in-place chunked kernel (no graph) and the out-of-place one (used when a graph
+    # is built, e.g. double backward) compute the same w and w', across chunk borders.
+    z = torch.tensor(_upper_grid().ravel()[::2], dtype=torch.complex128)
+    z = torch.cat([z, -z])  # both half planes
+    with torch.no_grad():
+        w_fast, dw_fast = faddeeva._values(z, DEFAULT_N, derivative=True)
+    with torch.enable_grad():
+        w_plain, dw_plain = faddeeva._values(z, DEFAULT_N, derivative=True)
+    ok = torch.isfinite(w_plain)
+    assert z.numel() > 2 * faddeeva._CHUNK
+    np.testing.assert_allclose(w_fast[ok].numpy(), w_plain[ok].numpy(), rtol=1e-13)
+    np.testing.assert_allclose(dw_fast[ok].numpy(), dw_plain[ok].numpy(), rtol=1e-12, atol=1e-300)
+    assert torch.equal(torch.isfinite(w_fast), ok)
 
 
 def test_weideman_gradients_finite_where_unselected_branch_overflows() -> None:
