@@ -745,6 +745,10 @@ class BGTLSPosterior:
         :math:`\theta`, which is the flat-prior kernel times the multivariate-Cauchy
         factor :math:`(t^T\Sigma t)^{-(m+1)/2}`.
         """
+        return self._direction
+
+    @functools.cached_property
+    def _direction(self) -> Bingham:
         E = self._E
         A = E.T @ self._Omega @ E
         return Bingham(0.5 * (A + A.T))
@@ -826,7 +830,7 @@ class BGTLSPosterior:
         READING-NOTES.
         """
         th = self._as_theta(theta)
-        b = self.direction()
+        b = self._direction
         w = self.to_direction(th)
         t = _linalg.extend(th)
         s = np.einsum("...i,ij,...j->...", t, self._Sigma, t)

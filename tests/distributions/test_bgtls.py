@@ -296,7 +296,7 @@ def test_angular_density_integrates_to_one():
         x = c + r * np.array([np.cos(phi), np.sin(phi)])
         return np.exp(p2.angular_logpdf(x)) * r / np.cos(u) ** 2
 
-    val, _ = integrate.dblquad(integrand, 0, 2 * np.pi, 0, np.pi / 2, epsabs=1e-9, epsrel=1e-7)
+    val, _ = integrate.dblquad(integrand, 0, 2 * np.pi, 0, np.pi / 2, epsabs=1e-8, epsrel=1e-6)
     np.testing.assert_allclose(val, 1.0, rtol=1e-5)
 
 
