@@ -1,0 +1,131 @@
+"""Ground truth and KL divergences (bingham_bayes/approx/ground_truth.py).
+
+Quadrature KLs are checked against Monte Carlo estimates (5 SE); the thesis's Fig. 6.1
+claims (VB moves toward the heavy side, KL(VB||p) < KL(Laplace||p), both vanish with N)
+are checked on the exactly normalised posterior.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from bingham_bayes.approx.ground_truth import GroundTruth, ground_truth, kl
+from bingham_bayes.distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
+from bingham_bayes.distributions.normal import Normal
+
+
+def eiv_data(rng, N, theta, s2):
+    theta = np.atleast_1d(np.asarray(theta, float))
+    X = rng.standard_normal((N, theta.size))
+    D = np.column_stack([X, X @ theta]) + math.sqrt(s2) * rng.standard_normal((N, theta.size + 1))
+    return D
+
+
+def fig61(N, seed=0):
+    rng = np.random.default_rng(seed)
+    return NormalPriorTLSPosterior.from_data(eiv_data(rng, N, 1.8, 0.5), 0.5, [5.0], [[100.0]])
+
+
+def test_ground_truth_is_normalised():
+    g = ground_truth(fig61(50))
+    val, _ = integrate.quad(
+        lambda t: math.exp(float(g.logpdf(t))),
+        -100,
+        100,
+        limit=1000,
+        points=[float(g.posterior.map()[0])],
+    )
+    assert val == pytest.approx(1.0, abs=1e-9)
+    axes, dens = g.grid(4001, width=30.0)  # long right tail: 14 sd still miss 1e-6
+    assert np.trapezoid(dens, axes[0]) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_fig61_vb_beats_laplace_and_moves_to_heavy_side():
+    kls = {}
+    for N in (50, 2000):
+        post = fig61(N)
+        g = ground_truth(post)
+        lap, vb = post.laplace(), post.vb()
+        kls[N] = (kl(lap, g).value, kl(vb, g).value)
+        assert kls[N][1] < kls[N][0]
+        # skew of the exact posterior about its mode, by quadrature
+        c = float(lap.mean[0])
+
+        def skew_integrand(t, c=c, g=g):
+            return (t - c) ** 3 * math.exp(float(g.logpdf(t)))
+
+        third, _ = integrate.quad(
+            skew_integrand,
+            c - 40 * lap.std[0],
+            c + 40 * lap.std[0],
+            limit=1000,
+            points=[c],
+        )
+        assert np.sign(vb.mean[0] - lap.mean[0]) == np.sign(third)
+    assert kls[2000][0] < kls[50][0] / 10 and kls[2000][1] < kls[50][1] / 10
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_quadrature_kl_matches_monte_carlo(m):
+    rng = np.random.default_rng(20 + m)
+    theta = [1.8] if m == 1 else [1.0, -0.5]
+    post = NormalPriorTLSPosterior.from_data(
+        eiv_data(rng, 40, theta, 0.4), 0.4, np.zeros(m), 10 * np.eye(m)
+    )
+    g = ground_truth(post)
+    q = post.laplace()
+    # KL(q || p) by plain Monte Carlo from q
+    x = q.sample((200_000,), rng=rng)
+    r = q.logpdf(x) - g.logpdf(x)
+    quad = kl(q, g)
+    assert quad.method == "quadrature"
+    assert abs(quad.value - r.mean()) < 5 * r.std() / math.sqrt(r.size)
+    # KL(p || q) by importance sampling from a wide normal
+    prop = Normal(q.mean, 4 * q.cov)
+    y = prop.sample((400_000,), rng=rng)
+    lw = g.logpdf(y) - prop.logpdf(y)
+    w = np.exp(lw)
+    h = w * (g.logpdf(y) - q.logpdf(y))
+    fwd = kl(g, q)
+    assert abs(fwd.value - h.mean()) < 5 * h.std() / math.sqrt(h.size)
+
+
+def test_btls_truth_kl_directions():
+    rng = np.random.default_rng(30)
+    post = BTLSPosterior.from_data(eiv_data(rng, 40, 1.8, 0.5), 0.5)
+    g = ground_truth(post)
+    q = post.laplace()
+    assert kl(g, q).value == math.inf
+    back = kl(q, g)
+    x = q.sample((200_000,), rng=rng)
+    r = q.logpdf(x) - post.logpdf(x)
+    assert abs(back.value - r.mean()) < 5 * r.std() / math.sqrt(r.size)
+    assert g.sample((3,), rng=0).shape == (3, 1)
+
+
+def test_higher_dimension_uses_importance_and_monte_carlo():
+    rng = np.random.default_rng(31)
+    post = NormalPriorTLSPosterior.from_data(
+        eiv_data(rng, 200, [1.0, -0.5, 2.0], 0.2), 0.2, np.zeros(3), 10 * np.eye(3)
+    )
+    g = ground_truth(post, rng=1, size=100_000)
+    assert g.log_z_se > 0
+    lap = post.laplace()
+    a = kl(lap, g, rng=2)
+    assert a.method == "monte carlo" and a.se > 0 and a.value > -5 * a.se
+    with pytest.raises(NotImplementedError):
+        g.sample(3)
+    with pytest.raises(ValueError, match="m <= 2"):
+        g.grid()
+
+
+def test_bad_arguments():
+    g = ground_truth(fig61(20))
+    with pytest.raises(TypeError, match="GroundTruth"):
+        kl(g, g)
+    with pytest.raises(ValueError, match="dim"):
+        kl(g, Normal([0.0, 0.0], np.eye(2)))
+    with pytest.raises(TypeError, match="posterior"):
+        GroundTruth(Normal([0.0], [[1.0]]))

@@ -1,0 +1,313 @@
+"""Tests of the B-TLS posteriors (bingham_bayes/distributions/btls.py).
+
+Independent references: scipy adaptive quadrature (normalisation, CDFs), finite
+differences and torch autograd (Hessians), the SVD TLS solution, importance sampling.
+Statistical tests: fixed seeds, 5 SE tolerances, KS at level 1e-3.
+"""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from scipy import integrate, stats
+
+from bingham_bayes import tls
+from bingham_bayes.distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
+from bingham_bayes.distributions.normal import Normal
+
+
+def eiv_data(rng, N, theta, s2):
+    theta = np.atleast_1d(np.asarray(theta, float))
+    X = rng.standard_normal((N, theta.size))
+    y = X @ theta
+    D = np.column_stack([X, y]) + math.sqrt(s2) * rng.standard_normal((N, theta.size + 1))
+    return D
+
+
+def torch_logpdf_btls(post, theta_t, jacobian=True):
+    Om = torch.as_tensor(post.Omega)
+    t = torch.cat([theta_t, -torch.ones(1, dtype=torch.float64)])
+    f = t @ Om @ t / (t @ t)
+    if jacobian:
+        f = f - 0.5 * (post.dim + 1) * torch.log(1 + theta_t @ theta_t)
+    return f
+
+
+# ----------------------------------------------------------------- BTLSPosterior
+
+
+@pytest.mark.parametrize("prior", [None, "conjugate"])
+def test_btls_density_integrates_to_one_m1(prior):
+    rng = np.random.default_rng(0)
+    D = eiv_data(rng, 30, 1.8, 0.5)
+    phi = BTLSPosterior.conjugate_prior(eiv_data(rng, 10, 1.5, 0.5), 0.5) if prior else None
+    post = BTLSPosterior.from_data(D, 0.5, prior=phi)
+    c = float(post.map()[0])
+    val, _ = integrate.quad(
+        lambda t: post.pdf(t), -np.inf, np.inf, points=None, epsabs=1e-12, limit=500
+    )
+    # split at the mode for robustness, then compare both
+    left, _ = integrate.quad(lambda t: post.pdf(t), -np.inf, c, limit=500)
+    right, _ = integrate.quad(lambda t: post.pdf(t), c, np.inf, limit=500)
+    assert left + right == pytest.approx(1.0, abs=1e-9)
+    assert val == pytest.approx(1.0, abs=1e-8)
+
+
+def test_btls_density_integrates_to_one_m2():
+    rng = np.random.default_rng(1)
+    post = BTLSPosterior.from_data(eiv_data(rng, 8, [1.0, -0.5], 1.0), 1.0)
+    # polar coordinates around the map cover R^2; the tails decay like r^-3
+    c = post.map()
+
+    def f(r, phi):
+        th = c + r * np.array([np.cos(phi), np.sin(phi)])
+        return post.pdf(th) * r
+
+    val, _ = integrate.dblquad(f, 0, 2 * np.pi, 0, np.inf, epsabs=1e-10)
+    assert val == pytest.approx(1.0, abs=1e-7)
+
+
+def test_btls_map_is_tls_and_update_is_batch():
+    rng = np.random.default_rng(2)
+    D = eiv_data(rng, 200, [0.3, -0.4], 0.1)
+    post = BTLSPosterior.from_data(D, 0.1)
+    np.testing.assert_allclose(post.map(), tls.tls(D), rtol=1e-9)
+    rec = BTLSPosterior.from_data(D[:50], 0.1).update(D[50:120]).update(D[120:])
+    np.testing.assert_allclose(rec.Omega, post.Omega, rtol=1e-12, atol=1e-12)
+    assert rec.n_samples == 200
+    # conjugate prior from past data = TLS of the stacked data
+    Dp = eiv_data(rng, 40, [0.3, -0.4], 0.1)
+    with_prior = BTLSPosterior.from_data(D, 0.1, prior=BTLSPosterior.conjugate_prior(Dp, 0.1))
+    np.testing.assert_allclose(with_prior.map(), tls.tls(np.vstack([Dp, D])), rtol=1e-9)
+    # forgetting: Omega <- lam Omega - d d' / (2 s^2)
+    lam = 0.9
+    f = post.update(D[:3], forgetting=lam)
+    np.testing.assert_allclose(f.Omega, lam * post.Omega - D[:3].T @ D[:3] / 0.2, rtol=1e-12)
+
+
+def test_btls_direction_and_sampling_vs_quadrature():
+    rng = np.random.default_rng(3)
+    post = BTLSPosterior.from_data(eiv_data(rng, 20, 1.8, 0.5), 0.5)
+    assert post.direction.dim == 2
+    np.testing.assert_allclose(post.concentrations, post.direction.concentrations)
+    x = post.sample((20_000,), rng=rng)[:, 0]
+    c = float(post.map()[0])
+
+    def cdf(v):
+        v = np.atleast_1d(v)
+        out = []
+        for a in v:
+            lo, hi = sorted((c, a))
+            part, _ = integrate.quad(lambda t: post.pdf(t), lo, hi, limit=200)
+            out.append(cdf_c + (part if a >= c else -part))
+        return np.array(out)
+
+    cdf_c, _ = integrate.quad(lambda t: post.pdf(t), -np.inf, c, limit=500)
+    assert stats.kstest(x[:2000], cdf).pvalue > 1e-3
+    # bounded moment (theta itself has no mean: Cauchy-type tails)
+    g = np.arctan(x)
+    ref, _ = integrate.quad(lambda t: np.arctan(t) * post.pdf(t), -np.inf, np.inf, limit=500)
+    assert abs(g.mean() - ref) < 5 * g.std() / math.sqrt(g.size)
+
+
+def test_btls_interval():
+    rng = np.random.default_rng(4)
+    post = BTLSPosterior.from_data(eiv_data(rng, 40, 1.8, 0.5), 0.5)
+    lo, hi = post.interval(0.9, rng=5, size=100_000)
+    p_lo, _ = integrate.quad(lambda t: post.pdf(t), -np.inf, lo[0], limit=500)
+    p_hi, _ = integrate.quad(lambda t: post.pdf(t), -np.inf, hi[0], limit=500)
+    se = math.sqrt(0.05 * 0.95 / 100_000)
+    assert abs(p_lo - 0.05) < 5 * se
+    assert abs(p_hi - 0.95) < 5 * se
+    hlo, hhi = post.interval(0.9, kind="hdi", rng=5, size=100_000)
+    assert hhi[0] - hlo[0] <= hi[0] - lo[0] + 1e-3
+    with pytest.raises(ValueError, match="kind"):
+        post.interval(0.9, kind="central")
+    with pytest.raises(ValueError, match="prob"):
+        post.interval(1.5)
+
+
+@pytest.mark.parametrize("jacobian", [True, False])
+def test_btls_laplace_precision_vs_autograd_and_fd(jacobian):
+    rng = np.random.default_rng(5)
+    post = BTLSPosterior.from_data(eiv_data(rng, 60, [1.0, -0.5, 2.0], 0.3), 0.3)
+    lap = post.laplace(jacobian=jacobian)
+    th = torch.tensor(lap.mean, dtype=torch.float64)
+    H = torch.autograd.functional.hessian(lambda v: torch_logpdf_btls(post, v, jacobian), th)
+    np.testing.assert_allclose(lap.precision, -H.numpy(), rtol=1e-8, atol=1e-8)
+    # gradient vanishes at the centre (mode of the density used)
+    g = torch.autograd.functional.jacobian(lambda v: torch_logpdf_btls(post, v, jacobian), th)
+    assert np.max(np.abs(g.numpy())) < 1e-6 * max(1.0, np.max(np.abs(lap.precision)))
+    # finite differences of the package's own logpdf (jacobian=True)
+    if jacobian:
+        eps = 1e-4
+        m = post.dim
+        fd = np.zeros((m, m))
+        for i in range(m):
+            for j in range(m):
+                e_i, e_j = np.eye(m)[i] * eps, np.eye(m)[j] * eps
+                fd[i, j] = (
+                    post.logpdf(lap.mean + e_i + e_j)
+                    - post.logpdf(lap.mean + e_i - e_j)
+                    - post.logpdf(lap.mean - e_i + e_j)
+                    + post.logpdf(lap.mean - e_i - e_j)
+                ) / (4 * eps**2)
+        np.testing.assert_allclose(lap.precision, -fd, rtol=1e-4)
+
+
+def test_thesis_eq_5_22_is_half_hessian_with_xi_equal_omega():
+    rng = np.random.default_rng(6)
+    post = BTLSPosterior.from_data(eiv_data(rng, 30, [0.7, 1.3], 0.2), 0.2)
+    mu = post.map()
+    Xi = post.Omega  # Xi read as Omega itself
+    Xt, Xn = Xi[:-1, :-1], Xi[:-1, -1]
+    t0 = mu @ mu + 1
+    t = np.append(mu, -1.0)
+    t1 = t @ Xi @ t
+    T = np.outer(mu, mu)
+    eq522 = (
+        4 * t1 * T / t0**3
+        - 2 * (T @ Xt - np.outer(mu, Xn)) / t0**2
+        - 2 * (Xt @ T - np.outer(Xn, mu)) / t0**2
+        - np.eye(2) * t1 / t0**2
+        + Xt / t0
+    )
+    H = torch.autograd.functional.hessian(
+        lambda v: torch_logpdf_btls(post, v, False), torch.tensor(mu)
+    ).numpy()
+    np.testing.assert_allclose(eq522, 0.5 * H, rtol=1e-10, atol=1e-10)
+
+
+def test_btls_errors_and_warnings():
+    rng = np.random.default_rng(7)
+    D = eiv_data(rng, 10, 1.0, 0.1)
+    with pytest.raises(ValueError, match="noise_var"):
+        BTLSPosterior.from_data(D, 0.0)
+    with pytest.raises(ValueError, match="prior"):
+        BTLSPosterior.from_data(D, 0.1, prior=np.eye(3))
+    with pytest.raises(ValueError, match="finite"):
+        BTLSPosterior.from_data(np.where(D > 1, np.nan, D), 0.1)
+    post = BTLSPosterior.from_data(D, 0.1)
+    with pytest.raises(ValueError, match="forgetting"):
+        post.update(D, forgetting=1.5)
+    with pytest.raises(ValueError, match="D_new"):
+        post.update(np.ones((2, 3)))
+    post2 = BTLSPosterior.from_data(eiv_data(rng, 10, [1.0, 2.0], 0.1), 0.1)
+    with pytest.raises(ValueError, match="theta"):
+        post2.logpdf(np.ones((3, 3)))
+    # no TLS solution: the data lie on the y = 0 line with x varying -> the normal is e_y
+    flat = np.column_stack([np.linspace(-1, 1, 20), np.zeros(20)])
+    # normal direction (0, 1): last entry is 1, fine; x constant gives (1, 0): no solution
+    vert = np.column_stack([np.zeros(20), np.linspace(-1, 1, 20)])
+    BTLSPosterior.from_data(flat, 0.1).map()
+    with pytest.raises(tls.NoSolutionError):
+        BTLSPosterior.from_data(vert, 0.1).map()
+    with pytest.warns(tls.NonUniqueSolutionWarning):
+        BTLSPosterior(np.zeros((2, 2)), noise_var=1.0).map()
+
+
+def test_btls_plot_sphere():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(8)
+    post = BTLSPosterior.from_data(eiv_data(rng, 30, [0.3, -0.4], 0.1), 0.1)
+    ax = post.plot_sphere(samples=post.direction.sample((100,), rng=0))
+    assert ax.collections
+    plt.close(ax.figure)
+
+
+# ----------------------------------------------------------------- normal prior
+
+
+def fig61_posterior(N, seed=0):
+    """Thesis Fig. 6.1 setting: 1-D, noise covariance 0.5 I, theta = 1.8, Tab. 6.1 prior."""
+    rng = np.random.default_rng(seed)
+    return NormalPriorTLSPosterior.from_data(eiv_data(rng, N, 1.8, 0.5), 0.5, [5.0], [[100.0]])
+
+
+def test_normal_prior_logpdf_and_map():
+    post = fig61_posterior(50)
+    th = np.linspace(-3, 6, 7)
+    D_omega = post.Omega
+    t = np.stack([th, -np.ones_like(th)], axis=1)
+    f = np.einsum("ni,ij,nj->n", t, D_omega, t) / np.einsum("ni,ni->n", t, t)
+    ref = f + stats.norm(5.0, 10.0).logpdf(th)
+    np.testing.assert_allclose(post.logpdf(th), ref, rtol=1e-12)
+    mu = post.map()
+    grid = np.linspace(-10, 20, 30001)
+    assert post.logpdf(mu) >= np.max(post.logpdf(grid)) - 1e-9
+    lap = post.laplace()
+    th_t = torch.tensor(mu, dtype=torch.float64, requires_grad=True)
+    tt = torch.cat([th_t, -torch.ones(1, dtype=torch.float64)])
+    Om = torch.as_tensor(post.Omega)
+    val = tt @ Om @ tt / (tt @ tt) - 0.5 * (th_t[0] - 5.0) ** 2 / 100.0
+    (g,) = torch.autograd.grad(val, th_t, create_graph=True)
+    (h,) = torch.autograd.grad(g[0], th_t)
+    assert abs(float(g[0].detach())) < 1e-8
+    np.testing.assert_allclose(lap.precision, [[-float(h[0])]], rtol=1e-9)
+
+
+def test_normal_prior_normaliser_quadrature_vs_scipy_and_importance():
+    post = fig61_posterior(50)
+    ref_mode = float(post.logpdf(post.map()))
+    val, _ = integrate.quad(
+        lambda t: math.exp(float(post.logpdf(t)) - ref_mode),
+        -200,
+        200,
+        points=[float(post.map()[0])],
+        limit=1000,
+        epsabs=0,
+        epsrel=1e-12,
+    )
+    ref = ref_mode + math.log(val)
+    assert post.log_normalizer() == pytest.approx(ref, abs=1e-9)
+    est, se = post.log_normalizer(method="importance", rng=9, size=200_000, return_se=True)
+    assert abs(est - ref) < 5 * se
+    # m = 2: quadrature vs importance sampling
+    rng = np.random.default_rng(10)
+    post2 = NormalPriorTLSPosterior.from_data(
+        eiv_data(rng, 40, [1.0, -0.5], 0.3), 0.3, [0.0, 0.0], 10 * np.eye(2)
+    )
+    q = post2.log_normalizer()
+    est, se = post2.log_normalizer(method="importance", rng=11, return_se=True)
+    assert abs(est - q) < 5 * se
+
+
+def test_vb_closed_form_equals_cubature_and_mc():
+    post = fig61_posterior(50)
+    cf = post.vb(method="closed-form")
+    cu = post.vb(method="cubature")
+    assert cf.mean[0] == pytest.approx(cu.mean[0], abs=1e-5)
+    assert cf.std[0] == pytest.approx(cu.std[0], rel=1e-4)
+    mc = post.vb(method="mc", size=20_000, rng=12)
+    assert mc.mean[0] == pytest.approx(cu.mean[0], abs=5 * cu.std[0] / math.sqrt(20_000) * 3)
+
+
+def test_bad_input_normal_prior():
+    rng = np.random.default_rng(13)
+    D = eiv_data(rng, 10, [1.0, 2.0], 0.1)
+    with pytest.raises(ValueError, match="noise_var"):
+        NormalPriorTLSPosterior.from_data(D, -1.0, [0, 0], np.eye(2))
+    with pytest.raises(ValueError, match="cov"):
+        NormalPriorTLSPosterior.from_data(D, 0.1, [0, 0], np.diag([1.0, -1.0]))
+    with pytest.raises(ValueError, match="dim|shape"):
+        NormalPriorTLSPosterior.from_data(D, 0.1, [0, 0, 0], np.eye(3))
+    post = NormalPriorTLSPosterior.from_data(D, 0.1, [0, 0], np.eye(2))
+    with pytest.raises(ValueError, match="closed-form"):
+        post.vb(method="closed-form")
+    with pytest.raises(ValueError, match="method"):
+        post.log_normalizer(method="simpson")
+    with pytest.raises(ValueError, match="m <= 2"):
+        NormalPriorTLSPosterior.from_data(
+            eiv_data(rng, 10, [1.0, 2.0, 3.0], 0.1), 0.1, [0, 0, 0], np.eye(3)
+        ).log_normalizer(method="quadrature")
+    with pytest.raises(TypeError, match="Normal"):
+        NormalPriorTLSPosterior(np.zeros((2, 2)), "prior", noise_var=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert isinstance(post.vb(), Normal)
