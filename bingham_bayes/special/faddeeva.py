@@ -148,8 +148,8 @@ def weideman_coefficients(n: int) -> tuple[float, tuple[float, ...]]:
 
 
 #: Elements per chunk of the fast (in-place) kernel: 2**16 complex128 values are 1 MiB,
-#: so the Horner loop runs in cache (measured 30x faster than whole-array temporaries
-#: at 1e6 points on the project's CPUs).
+#: so the Horner loop runs in cache (measured at 1e6 points on the 2-core development
+#: machine: 0.04 s against 1.3 s with whole-array temporaries).
 _CHUNK = 1 << 16
 
 
@@ -287,6 +287,13 @@ def wofz_weideman(z: ArrayLike | torch.Tensor, *, n: int = DEFAULT_N) -> torch.T
       e.g. near :math:`\pm 1.99 - 1.35i`), where it is unbounded; the value overflows
       to ``inf`` where :math:`\operatorname{Im}(z)^2 - \operatorname{Re}(z)^2 \gtrsim
       709`, as ``scipy.special.wofz`` does.
+
+    Implementation: Horner evaluation in place, in chunks of ``2**16`` points that stay
+    in cache; under autograd a custom ``torch.autograd.Function`` whose backward uses
+    the exact derivative of the rational form (with :math:`dZ/dz = 2iL/(L - iz)^2`),
+    not the identity :math:`w' = 2i/\sqrt\pi - 2zw`, whose terms cancel for large
+    :math:`|z|`. Double backward works (the backward is itself built from torch ops when
+    a graph is requested).
 
     Non-finite input propagates as NaN / inf without an error.
 
