@@ -37,14 +37,11 @@ from scipy import optimize, special
 
 from .. import _linalg, _quadrature, _validate
 from .. import tls as _tls
+from ..approx.vb1d import VBConvergenceWarning
 from .bingham import Bingham
 from .normal import Normal
 
 __all__ = ["BTLSPosterior", "NormalPriorTLSPosterior", "VBConvergenceWarning"]
-
-
-class VBConvergenceWarning(UserWarning):
-    """The variational optimisation stopped before reaching its tolerance."""
 
 
 def _noise_var(noise_var: float) -> float:
