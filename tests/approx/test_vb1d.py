@@ -261,7 +261,7 @@ def test_grad_vs_finite_differences(name: str, dmu: float, fsig: float) -> None:
     fd_mu = fd(lambda e: elbo_1d(mu + e, sigma, **kw))
     fd_sigma = fd(lambda e: elbo_1d(mu, sigma + e, **kw))
     # Round-off of the ELBO values (about eps * |ELBO|) divided by h.
-    tol = 1e-6 * max(1.0, abs(elbo_1d(mu, sigma, **kw))) / sigma
+    tol = 1e-9 * max(1.0, abs(elbo_1d(mu, sigma, **kw))) / sigma
     assert g_mu == pytest.approx(fd_mu, abs=tol)
     assert g_sigma == pytest.approx(fd_sigma, abs=tol)
 
