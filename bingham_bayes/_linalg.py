@@ -37,6 +37,7 @@ __all__ = [
     "NewtonResult",
     "cholesky_inverse",
     "weighted_gram",
+    "equilibrate",
 ]
 
 #: Eigenvalues of ``S`` at or below this fraction of the largest count as zero.
@@ -98,15 +99,24 @@ def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL
 
     Notes
     -----
-    Write :math:`S = U_r \Lambda_r U_r^T` with :math:`U_0` spanning its null space and
-    :math:`t = U_r a + U_0 b`. The denominator does not depend on :math:`b`, so the
-    numerator is minimised over :math:`b` exactly, :math:`b = -C_{00}^{-1} C_{0r} a`
-    (the least-squares part of a mixed LS-TLS problem), leaving the positive-definite
-    pencil :math:`(K, \Lambda_r)` with the Schur complement
-    :math:`K = C_{rr} - C_{r0} C_{00}^{-1} C_{0r}`, solved as an ordinary symmetric
-    eigenproblem of :math:`\Lambda_r^{-1/2} K \Lambda_r^{-1/2}`. Directions in the null
-    space of ``S`` have infinite eigenvalues and are never returned.
+    ``C`` and ``S`` are first equilibrated (:func:`equilibrate`), so "null" means an
+    eigenvalue below ``null_rtol`` on the scale of unit noise variances, whatever the
+    units of the columns. Write :math:`S = U_r \Lambda_r U_r^T` with :math:`U_0`
+    spanning its null space and :math:`t = U_r a + U_0 b`. The denominator does not
+    depend on :math:`b`, so the numerator is minimised over :math:`b` exactly,
+    :math:`b = -C_{00}^{-1} C_{0r} a` (the least-squares part of a mixed LS-TLS
+    problem), leaving the positive-definite pencil :math:`(K, \Lambda_r)` with the
+    Schur complement :math:`K = C_{rr} - C_{r0} C_{00}^{-1} C_{0r}`, solved as an
+    ordinary symmetric eigenproblem of :math:`\Lambda_r^{-1/2} K \Lambda_r^{-1/2}`.
+    Directions in the null space of ``S`` have infinite eigenvalues and are never
+    returned.
     """
+    # Equilibrate first (a congruence by a diagonal matrix leaves the generalized
+    # eigenvalues unchanged and maps eigenvectors by the same scaling), so that the null
+    # threshold does not depend on the units of the columns.
+    sc = equilibrate(S)
+    S = S * sc[:, None] * sc[None, :]
+    C = C * sc[:, None] * sc[None, :]
     s, U = np.linalg.eigh(S)
     top = float(s[-1])
     keep = s > null_rtol * top
@@ -119,7 +129,7 @@ def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL
         C0r = U0.T @ C @ Ur
         C00 = 0.5 * (C00 + C00.T)
         c_eig = np.linalg.eigvalsh(C00)
-        if c_eig[0] <= null_rtol * max(float(np.max(np.abs(np.diag(C)))), np.finfo(float).tiny):
+        if c_eig[0] <= null_rtol * max(float(np.max(np.abs(np.diag(C00)))), np.finfo(float).tiny):
             raise np.linalg.LinAlgError("C is singular on the null space of S")
         L = np.linalg.cholesky(C00)
         W = np.linalg.solve(L, C0r)  # L^-1 C0r
@@ -134,6 +144,7 @@ def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL
     if r < S.shape[0]:
         b = -np.linalg.solve(L.T, np.linalg.solve(L, C0r @ a))
         t = t + U0 @ b
+    t = sc * t
     t = t / np.linalg.norm(t)
     nxt = float(lam[1]) if lam.shape[0] > 1 else float("inf")
     return GenEig(float(lam[0]), t, nxt, r)
@@ -159,6 +170,29 @@ def weighted_gram(D: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     else:
         G = (D * w[:, None]).T @ D
     return 0.5 * (G + G.T)
+
+
+def equilibrate(S: np.ndarray) -> np.ndarray:
+    r"""Diagonal scaling ``c`` that gives ``diag(c) S diag(c)`` a unit diagonal.
+
+    Parameters
+    ----------
+    S : numpy.ndarray, shape (..., n, n)
+        Symmetric positive semi-definite matrices.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., n)
+        :math:`c_j = S_{jj}^{-1/2}` where :math:`S_{jj} > 10^{-30} \max_k S_{kk}`, else
+        :math:`(\max_k S_{kk})^{-1/2}` (an exactly or practically zero variance keeps
+        the overall scale). Null-space tests on the scaled matrix are independent of
+        the units of the columns.
+    """
+    d = np.diagonal(S, axis1=-2, axis2=-1)
+    top = np.max(d, axis=-1, keepdims=True)
+    top = np.where(top > 0, top, 1.0)
+    ok = d > 1e-30 * top
+    return np.where(ok, 1.0 / np.sqrt(np.where(ok, d, 1.0)), 1.0 / np.sqrt(top))
 
 
 def gleser_factor(S: np.ndarray) -> np.ndarray:

@@ -77,7 +77,36 @@ def _as_sigma(Sigma: ArrayLike, n: int, *, name: str = "Sigma") -> np.ndarray:
     S = _validate.as_psd_matrix(S, name)
     if not np.any(S):
         raise ValueError(f"`{name}` must not be the zero matrix")
+    _check_psd_unit_free(S[None], name)
     return S
+
+
+def _check_psd_unit_free(S: np.ndarray, name: str) -> None:
+    """Raise unless every ``S[i]`` is PSD after equilibration (units-independent test).
+
+    ``_validate.as_psd_matrix`` measures eigenvalues against the largest one, so a
+    variance of ``-1e-12`` next to one of ``1`` passes it although, in that column's
+    own units, the matrix is far from semi-definite.
+    """
+    d = np.diagonal(S, axis1=1, axis2=2)
+    bad = np.argwhere(d < 0)
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        where = f"`{name}[{i}]`" if S.shape[0] > 1 else f"`{name}`"
+        raise ValueError(
+            f"{where} must be positive semi-definite; diagonal entry {j} is {d[i, j]:.3g}"
+        )
+    sc = _linalg.equilibrate(S)
+    w = np.linalg.eigvalsh(S * sc[:, :, None] * sc[:, None, :])
+    top = np.maximum(np.max(np.abs(w), axis=1), np.finfo(float).tiny)
+    bad = np.flatnonzero(w[:, 0] < -1e-10 * top)
+    if bad.size:
+        i = int(bad[0])
+        where = f"`{name}[{i}]`" if S.shape[0] > 1 else f"`{name}`"
+        raise ValueError(
+            f"{where} must be positive semi-definite; with its diagonal scaled to 1 its "
+            f"smallest eigenvalue is {w[i, 0]:.3g}"
+        )
 
 
 def as_row_sigmas(Sigma: ArrayLike, N: int, n: int, *, name: str = "Sigma") -> np.ndarray:
@@ -114,7 +143,7 @@ def as_row_sigmas(Sigma: ArrayLike, N: int, n: int, *, name: str = "Sigma") -> n
         i = int(bad[0])
         raise ValueError(f"`{name}[{i}]` must be symmetric; largest |a_jk - a_kj| is {asym[i]:.3g}")
     S = 0.5 * (S + np.swapaxes(S, 1, 2))
-    w, U = np.linalg.eigh(S)
+    w = np.linalg.eigvalsh(S)
     top = np.maximum(np.max(np.abs(w), axis=1), np.finfo(float).tiny)
     neg = np.flatnonzero(w[:, 0] < -1e-10 * top)
     if neg.size:
@@ -122,6 +151,11 @@ def as_row_sigmas(Sigma: ArrayLike, N: int, n: int, *, name: str = "Sigma") -> n
         raise ValueError(
             f"`{name}[{i}]` must be positive semi-definite; smallest eigenvalue is {w[i, 0]:.3g}"
         )
+    _check_psd_unit_free(S, name)
+    # null-space test in unit-free (equilibrated) coordinates
+    sc = _linalg.equilibrate(S)
+    w, U = np.linalg.eigh(S * sc[:, :, None] * sc[:, None, :])
+    top = np.maximum(np.max(np.abs(w), axis=1), np.finfo(float).tiny)
     null = w <= _linalg.NULL_RTOL * top[:, None]
     # squared length of the projection of e_{m+1} on the null space of each Sigma_i
     last_in_null = np.sum(np.where(null, U[:, -1, :] ** 2, 0.0), axis=1)
@@ -344,6 +378,12 @@ def gtls(
     Gleser (Theorem 4): with :math:`v'` the smallest right singular vector of
     :math:`DE`, :math:`v = E v'` and :math:`\hat\theta = -v_{12}/v_{22}` (eq. 2.39).
     Both methods give the same :math:`\hat\theta` for ``Sigma > 0``.
+
+    With ``method="eig"`` the pencil is first equilibrated (unit noise variances), and
+    eigenvalues of the equilibrated ``Sigma`` below ``1e-10`` times its largest count
+    as exact zeros (error-free directions, solved by least squares); the result is
+    therefore independent of the units of the columns (affine equivariance:
+    ``gtls(D M', M Sigma M')`` is ``A^-T gtls(D, Sigma)`` for ``M = blockdiag(A, 1)``).
     """
     D = _as_data(D)
     N, n = D.shape

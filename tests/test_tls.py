@@ -133,6 +133,25 @@ def test_gtls_affine_equivariance_and_scale_invariance(seed, m, c):
     np.testing.assert_allclose(T.gtls(c * D, S / c), base, rtol=1e-8, atol=1e-10)
 
 
+def test_gtls_independent_of_units():
+    # x measured in units where its noise variance is 1e-12 (sd 1e-6, same order as x):
+    # the tiny variance must not be mistaken for an error-free column
+    rng = np.random.default_rng(18)
+    N = 200
+    x = rng.normal(size=N) * 2e-6
+    D = np.column_stack([x + 1e-6 * rng.normal(size=N), 3e5 * x + rng.normal(size=N)])
+    S = np.diag([1e-12, 1.0])
+    ref = T.gtls(D * np.array([1e6, 1.0]), np.eye(2)) * 1e6  # the same problem in um
+    np.testing.assert_allclose(T.gtls(D, S), ref, rtol=1e-10)
+    np.testing.assert_allclose(T.gtls(D, S, method="gleser"), ref, rtol=1e-9)
+    np.testing.assert_allclose(T.gtls(D, np.broadcast_to(S, (N, 2, 2))), ref, rtol=1e-8)
+    # and a negative variance is rejected whatever its size relative to the others
+    with pytest.raises(ValueError, match="diagonal entry 0"):
+        T.gtls(D, np.diag([-1e-12, 1.0]))
+    with pytest.raises(ValueError, match="diagonal scaled to 1"):
+        T.gtls(D, np.array([[1e-12, 2e-6], [2e-6, 1.0]]))
+
+
 def test_gtls_scaled_identity_is_tls():
     rng = np.random.default_rng(5)
     D = _data(rng, 100, [1.0, -0.5], 0.1 * np.eye(3))

@@ -139,8 +139,9 @@ def _psd_sqrt(S: np.ndarray) -> np.ndarray:
 
 
 def _check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
-    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]``."""
-    w, U = np.linalg.eigh(S)
+    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]`` (tested in unit-free scaling)."""
+    sc = _linalg.equilibrate(S)
+    w, U = np.linalg.eigh(S * sc[:, None] * sc[None, :])
     null = w <= _linalg.NULL_RTOL * max(float(np.max(np.abs(w))), np.finfo(float).tiny)
     if float(np.sum(U[-1, null] ** 2)) > 1e-12:
         raise ValueError(
