@@ -443,11 +443,12 @@ def damped_newton(
         Factor by which the damping grows after a rejected step and shrinks after an
         accepted one (thesis Sec. 6.2: 2).
     xtol : float, optional
-        Stop when ``|step| <= xtol * (1 + |x|)`` at a point where ``-H`` is positive
-        definite.
+        Stop when every ``|step_j| <= xtol * (|x_j| + |H_jj|^(-1/2))`` at a point where
+        ``-H`` is positive definite (a saddle point stops too, as not converged).
     gtol : float, optional
         Stop when the Newton decrement ``g' (-H)^-1 g`` is below ``gtol`` times
-        ``1 + |value|`` at a point where ``-H`` is positive definite.
+        ``1 + |value|`` at a point where ``-H`` is positive definite, or when it has
+        been at round-off level (``100 eps (1 + |value|)``) three times in a row.
     maxiter : int, optional
         Largest number of accepted or rejected trial steps.
 
@@ -458,24 +459,27 @@ def damped_newton(
 
     Notes
     -----
-    A trial step solves :math:`(-H + \lambda s I)\,\delta = g` with
-    :math:`s = \max(1, \mathrm{mean}|\mathrm{diag}\,H|)`; it is accepted when the
-    objective does not decrease. A non-positive-definite damped matrix counts as a
+    A trial step solves :math:`(-H + \lambda\,\mathrm{diag}|H_{jj}|)\,\delta = g`
+    (Marquardt's scaling, so the iteration does not depend on the units of ``x``); it is
+    accepted when the objective does not decrease. A non-positive-definite damped matrix counts as a
     rejection, so far from the optimum the method falls back to short gradient steps.
     Steps that lower the objective by no more than its round-off are accepted, so the
-    iteration ends on the step-size test rather than stalling at the optimum.
+    iteration ends on the step-size or decrement tests rather than stalling.
     """
     lo, hi = damping_bounds
     lam = float(np.clip(damping0, lo, hi))
     x = np.array(x0, dtype=np.float64)
     val, g, H = fun(x)
-    m = x.shape[0]
-    eye = np.eye(m)
+    eps = np.finfo(float).eps
     converged = False
+    flat = 0  # consecutive concave iterations whose decrement is at round-off level
     it = 0
     for it in range(1, maxiter + 1):  # noqa: B007 (it is reported)
-        s = max(1.0, float(np.mean(np.abs(np.diag(H)))))
         negH = -0.5 * (H + H.T)
+        # Marquardt scaling: damping proportional to |diag H| (invariant to units of x)
+        dm = np.abs(np.diag(negH))
+        top = float(dm.max()) if dm.size else 0.0
+        dm = np.maximum(dm, 1e-12 * top) if top > 0 else np.ones_like(dm)
         concave = True
         try:
             Lc = np.linalg.cholesky(negH)
@@ -483,24 +487,29 @@ def damped_newton(
             if dec <= gtol * (1.0 + abs(val)):
                 converged = True
                 break
+            flat = flat + 1 if dec <= 100 * eps * (1.0 + abs(val)) else 0
+            if flat >= 3:
+                converged = True
+                break
         except np.linalg.LinAlgError:
             concave = False
+            flat = 0
         try:
-            Lc = np.linalg.cholesky(negH + lam * s * eye)
+            Lc = np.linalg.cholesky(negH + lam * np.diag(dm))
         except np.linalg.LinAlgError:
             if lam >= hi:
                 break
             lam = min(lam * iota, hi)
             continue
         step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
-        if np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
-            # a negligible step: the optimum if concave, else a stationary saddle point
-            converged = concave
+        # negligible against both |x_j| and the curvature scale 1/sqrt(|H_jj|)
+        if np.all(np.abs(step) <= xtol * (np.abs(x) + 1.0 / np.sqrt(dm))):
+            converged = concave  # the optimum if concave, else a stationary saddle
             break
         x_new = x + step
         val_new, g_new, H_new = fun(x_new)
         # accept non-decreasing steps, allowing for round-off in the objective
-        if np.isfinite(val_new) and val_new >= val - 8 * np.finfo(float).eps * abs(val):
+        if np.isfinite(val_new) and val_new >= val - 8 * eps * abs(val):
             x, val, g, H = x_new, val_new, g_new, H_new
             lam = max(lam / iota, lo)
         else:

@@ -76,13 +76,8 @@ class Normal:
             C = C.reshape(1, 1)
         if C.shape != (m, m):
             raise ValueError(f"`cov` must have shape ({m}, {m}) to match `mean`; got {C.shape}")
-        C = _validate.as_psd_matrix(C, "cov", strict=True)
-        try:
-            L = np.linalg.cholesky(C)
-        except np.linalg.LinAlgError:
-            raise ValueError(
-                "`cov` must be positive definite; its Cholesky factorisation failed"
-            ) from None
+        C = _as_pd(C, "cov")
+        L = np.linalg.cholesky(C)
         self._mean = mu
         self._cov = C
         self._L = L
@@ -111,12 +106,8 @@ class Normal:
         P = _validate.as_finite_array(precision, "precision")
         if P.ndim == 0:
             P = P.reshape(1, 1)
-        P = _validate.as_psd_matrix(P, "precision", strict=True)
-        try:
-            cov = _linalg.cholesky_inverse(P)
-        except np.linalg.LinAlgError:
-            raise ValueError("`precision` must be positive definite") from None
-        return cls(mean, cov)
+        P = _as_pd(P, "precision")
+        return cls(mean, _linalg.cholesky_inverse(P))
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -357,6 +348,31 @@ class Normal:
         rng = np.random.default_rng(rng)
         z = rng.standard_normal(shape + (self.dim,))
         return self._mean + z @ self._L.T
+
+
+#: Smallest eigenvalue allowed for the correlation matrix of a covariance/precision.
+PD_CORR_TOL = 1e-13
+
+
+def _as_pd(a: np.ndarray, name: str) -> np.ndarray:
+    """Symmetric positive-definite check that does not depend on the units of the axes.
+
+    The test is on the correlation matrix ``a_ij / sqrt(a_ii a_jj)``, so a covariance
+    such as ``diag(1e-14, 1e2)`` (inductance and resistance in SI units) is accepted.
+    """
+    a = _validate.as_symmetric_matrix(a, name)
+    d = np.diag(a)
+    if np.any(d <= 0):
+        j = int(np.flatnonzero(d <= 0)[0])
+        raise ValueError(f"`{name}` must be positive definite; diagonal entry {j} is {d[j]:.3g}")
+    sc = 1.0 / np.sqrt(d)
+    w = np.linalg.eigvalsh(a * sc[:, None] * sc[None, :])
+    if w[0] <= PD_CORR_TOL:
+        raise ValueError(
+            f"`{name}` must be positive definite; the smallest eigenvalue of its "
+            f"correlation matrix is {w[0]:.3g}"
+        )
+    return a
 
 
 def _as_index(index: ArrayLike, dim: int, name: str) -> np.ndarray:

@@ -251,6 +251,26 @@ def test_normal_prior_map_and_laplace():
         p.direction()
 
 
+@pytest.mark.parametrize("hetero", [False, True])
+def test_normal_prior_map_is_unit_equivariant(hetero):
+    # x -> A x with A = diag(1e6, 1e-3): theta -> A^-1 theta, the prior and the Laplace
+    # covariance transform alike; the damped Newton search must not care about units
+    D0, S0, _ = _post(seed=41, m=2, N=30)
+    prior0 = Normal([1.0, -1.0], [[0.5, 0.1], [0.1, 0.8]])
+    a = np.array([1e6, 1e-3])
+    M = np.diag(np.append(a, 1.0))
+    D, S = D0 @ M.T, M @ S0 @ M.T
+    prior = Normal(prior0.mean / a, prior0.cov / np.outer(a, a))
+    if hetero:
+        S0, S = np.broadcast_to(S0, (30, 3, 3)), np.broadcast_to(S, (30, 3, 3))
+    p0 = BGTLSPosterior.from_data(D0, S0, prior=prior0)
+    p = BGTLSPosterior.from_data(D, S, prior=prior)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(p.map() * a, p0.map(), rtol=1e-9)
+        np.testing.assert_allclose(p.laplace().cov * np.outer(a, a), p0.laplace().cov, rtol=1e-7)
+
+
 def test_normal_prior_allows_no_data_and_updates():
     prior = Normal([1.0, 2.0], np.eye(2))
     p = BGTLSPosterior.from_data(np.zeros((0, 3)), np.eye(3), prior=prior)

@@ -115,6 +115,19 @@ def test_invalid_parameters(mean, cov, match):
         Normal(mean, cov)
 
 
+def test_badly_scaled_units_are_accepted():
+    # inductance (H^2 ~ 1e-14) next to a resistance-like variance 1e2: PD whatever the units
+    cov = np.array([[1e-14, 2e-7], [2e-7, 1e2]])  # correlation 0.2
+    q = Normal([4e-4, 0.38], cov)
+    x = np.array([4.1e-4, 0.5])
+    z = x - q.mean
+    ref = -0.5 * z @ np.linalg.solve(cov, z) - 0.5 * np.log((2 * np.pi) ** 2 * np.linalg.det(cov))
+    np.testing.assert_allclose(q.logpdf(x), ref, rtol=1e-12)
+    np.testing.assert_allclose(Normal.from_precision(q.mean, q.precision).cov, cov, rtol=1e-10)
+    with pytest.raises(ValueError, match="correlation"):
+        Normal([0.0, 0.0], [[1e-14, 1e-6], [1e-6, 1e2]])  # correlation 1
+
+
 def test_logpdf_bad_points():
     q = Normal([0.0, 0.0], np.eye(2))
     with pytest.raises(ValueError, match="shape"):
