@@ -1,0 +1,89 @@
+"""PM(L)SM identification data: motor model, synthesized measurements, I/O, validation.
+
+Units: SI, except that a :class:`MeasurementRecord` of a linear motor stores the position
+in **millimetres** (speed in mm/s, pole pitch in mm); a rotary record stores the
+mechanical angle in rad with pole pitch ``pi / p_p``. See :mod:`.model`.
+
+Modules
+-------
+- :mod:`.model` -- state equations (1.8) / (1.4), :func:`simulate`, inputs
+  :func:`prgs` (eq. 7.24) and :func:`prbs`;
+- :mod:`.synthesis` -- :func:`synthesize` (``D1``, ``D2``), exact moments
+  :func:`row_moments` and time-invariant :func:`synthesized_covariance`;
+- :mod:`.io` -- CSV (+ sidecar JSON) and NPZ records;
+- :mod:`.validate` -- ATO speed (7.29), :func:`simulate_currents`, MSE (7.30).
+"""
+
+from .io import read_csv, read_npz, sidecar_path, write_csv, write_npz
+from .model import (
+    CHANNELS,
+    TABLE_7_1_NOISE_COV,
+    TABLE_7_1_T_S,
+    MeasurementRecord,
+    PMLSMParams,
+    PMSMParams,
+    Truth,
+    as_noise_cov,
+    prbs,
+    prgs,
+    simulate,
+    state_derivative,
+)
+from .synthesis import (
+    EQ1_PARAMS,
+    EQ2_PARAMS,
+    FORMS,
+    THETA_NAMES,
+    RowMoments,
+    SynthesizedCovariance,
+    operating_point,
+    row_moments,
+    synthesize,
+    synthesized_covariance,
+)
+from .validate import (
+    ATO_P,
+    ValidationResult,
+    ato_coefficients,
+    ato_speed,
+    simulate_currents,
+    validate,
+    validation_mse,
+)
+
+__all__ = [
+    "CHANNELS",
+    "TABLE_7_1_NOISE_COV",
+    "TABLE_7_1_T_S",
+    "MeasurementRecord",
+    "PMLSMParams",
+    "PMSMParams",
+    "Truth",
+    "as_noise_cov",
+    "prbs",
+    "prgs",
+    "simulate",
+    "state_derivative",
+    "EQ1_PARAMS",
+    "EQ2_PARAMS",
+    "FORMS",
+    "THETA_NAMES",
+    "RowMoments",
+    "SynthesizedCovariance",
+    "operating_point",
+    "row_moments",
+    "synthesize",
+    "synthesized_covariance",
+    "ATO_P",
+    "ValidationResult",
+    "ato_coefficients",
+    "ato_speed",
+    "simulate_currents",
+    "validate",
+    "validation_mse",
+    "read_csv",
+    "read_npz",
+    "sidecar_path",
+    "write_csv",
+    "write_npz",
+]

@@ -1,0 +1,175 @@
+"""Tests of bingham_bayes.pmlsm.io: CSV / NPZ round trips and malformed files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bingham_bayes.pmlsm import (
+    CHANNELS,
+    TABLE_7_1_NOISE_COV,
+    MeasurementRecord,
+    PMLSMParams,
+    PMSMParams,
+    prgs,
+    read_csv,
+    read_npz,
+    sidecar_path,
+    simulate,
+    write_csv,
+    write_npz,
+)
+
+T_S = 50e-6
+
+
+@pytest.fixture(scope="module")
+def record():
+    p = PMLSMParams.table_7_1()
+    u = prgs(300, T_s=T_S, T_u=2e-3, rng=1)
+    return simulate(p, u, T_s=T_S, noise_cov=TABLE_7_1_NOISE_COV, rng=2)
+
+
+def _assert_same(a: MeasurementRecord, b: MeasurementRecord) -> None:
+    np.testing.assert_array_equal(a.signals(), b.signals())
+    assert a.T_s == b.T_s
+    assert a.pole_pitch == b.pole_pitch
+    assert a.position_unit == b.position_unit
+    np.testing.assert_array_equal(a.noise_cov, b.noise_cov)
+    assert a.params == b.params
+    if a.truth is None:
+        assert b.truth is None
+    else:
+        np.testing.assert_array_equal(a.truth.signals(), b.truth.signals())
+        np.testing.assert_array_equal(a.truth.v, b.truth.v)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz"])
+def test_round_trip_is_exact(record, tmp_path, fmt):
+    path = tmp_path / f"run.{fmt}"
+    if fmt == "csv":
+        write_csv(record, path)
+        back = read_csv(path)
+        meta = json.loads(sidecar_path(path).read_text())
+        assert meta["units"]["l"] == "mm" and meta["units"]["v_true"] == "mm/s"
+        assert meta["T_s"] == T_S and meta["pole_pitch"] == pytest.approx(30.0)
+    else:
+        write_npz(record, path)
+        back = read_npz(path)
+    _assert_same(record, back)
+
+
+def test_rotary_record_round_trip_keeps_unit_and_params(tmp_path):
+    p = PMSMParams(L_d=2e-3, L_q=3e-3, R=0.5, Psi_PM=0.05, J=2e-5, p_p=4)
+    rec = simulate(p, np.ones((50, 2)), T_s=1e-4, noise_cov=None)
+    write_csv(rec, tmp_path / "rot.csv")
+    back = read_csv(tmp_path / "rot.csv")
+    _assert_same(rec, back)
+    assert back.position_unit == "rad" and isinstance(back.params, PMSMParams)
+
+
+def test_measured_only_csv_without_sidecar_takes_T_s_from_t_or_argument(tmp_path):
+    path = tmp_path / "meas.csv"
+    lines = ["i_q,t,l,u_d,i_d,u_q"]  # any column order
+    for k in range(5):
+        lines.append(f"{k + 0.5},{k * T_S!r},{0.1 * k},{-k},{2 * k},{k / 3}")
+    path.write_text("\n".join(lines) + "\n")
+    rec = read_csv(path, pole_pitch=32.0)
+    assert rec.T_s == pytest.approx(T_S)
+    np.testing.assert_allclose(rec.i_d, [0, 2, 4, 6, 8])
+    np.testing.assert_allclose(rec.i_q, [0.5, 1.5, 2.5, 3.5, 4.5])
+    assert rec.truth is None and rec.noise_cov is None and rec.pole_pitch == 32.0
+    # without t and without metadata T_s must be given
+    path2 = tmp_path / "meas2.csv"
+    path2.write_text("i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n1,2,3,4,5\n")
+    with pytest.raises(ValueError, match="sampling period is unknown"):
+        read_csv(path2)
+    assert read_csv(path2, T_s=1e-4).T_s == 1e-4
+
+
+def test_flags_override_metadata(record, tmp_path):
+    path = tmp_path / "run.csv"
+    write_csv(record, path)
+    back = read_csv(path, T_s=1e-4, pole_pitch=32.0, noise_cov=np.eye(5))
+    assert back.T_s == 1e-4 and back.pole_pitch == 32.0
+    np.testing.assert_array_equal(back.noise_cov, np.eye(5))
+
+
+def _write(tmp_path, text: str, name: str = "bad.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("i_d,i_q,u_d,u_q\n1,2,3,4\n", r"line 1: missing column 'l'"),
+        ("i_d,i_q,u_d,u_q,l,speed\n1,2,3,4,5,6\n", r"line 1, column 6: unexpected column 'speed'"),
+        ("i_d,i_q,u_d,u_q,l,i_d\n1,2,3,4,5,6\n", r"line 1, column 6: repeated column 'i_d'"),
+        (
+            "i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n1,2,x3,4,5\n",
+            r"line 3, column 'u_d': 'x3' is not a number",
+        ),
+        ("i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n1,2,,4,5\n", r"line 3, column 'u_d': '' is not a number"),
+        ("i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n1,2,3,4\n", r"line 3: expected 5 cells"),
+        (
+            "i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n1,nan,3,4,5\n",
+            r"line 3, column 'i_q': 'nan' is not finite",
+        ),
+        ("i_d,i_q,u_d,u_q,l,i_d_true\n1,2,3,4,5,6\n", r"truth columns must be all present"),
+        ("", r"line 1: empty file"),
+        ("i_d,i_q,u_d,u_q,l\n", r"no data lines"),
+    ],
+)
+def test_malformed_csv_names_line_and_column(tmp_path, text, match):
+    path = _write(tmp_path, text)
+    with pytest.raises(ValueError, match=match):
+        read_csv(path, T_s=T_S)
+
+
+def test_invalid_sidecar_metadata_is_refused(record, tmp_path):
+    path = tmp_path / "run.csv"
+    write_csv(record, path)
+    meta = json.loads(sidecar_path(path).read_text())
+    meta["noise_cov"] = np.diag([0.3162, 0.3162, 0.1802, 0.1802, 8.4853e-6]).tolist()
+    meta["noise_cov"][0][1] = meta["noise_cov"][1][0] = 0.37  # eq. (7.27): indefinite
+    sidecar_path(path).write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="`noise_cov` must be positive semi-definite"):
+        read_csv(path)
+    sidecar_path(path).write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        read_csv(path)
+
+
+def test_malformed_npz(record, tmp_path):
+    cols = {c: getattr(record, c) for c in CHANNELS}
+    p1 = tmp_path / "missing.npz"
+    np.savez(p1, **{k: v for k, v in cols.items() if k != "l"})
+    with pytest.raises(ValueError, match=r"missing arrays \['l'\]"):
+        read_npz(p1, T_s=T_S)
+    p2 = tmp_path / "extra.npz"
+    np.savez(p2, speed=np.zeros(3), **cols)
+    with pytest.raises(ValueError, match=r"unexpected arrays \['speed'\]"):
+        read_npz(p2, T_s=T_S)
+    p3 = tmp_path / "nonfinite.npz"
+    bad = dict(cols)
+    bad["u_q"] = bad["u_q"].copy()
+    bad["u_q"][7] = np.inf
+    np.savez(p3, **bad)
+    with pytest.raises(ValueError, match=r"array 'u_q', index 7: .* is not finite"):
+        read_npz(p3, T_s=T_S)
+    p4 = tmp_path / "text.npz"
+    bad = dict(cols)
+    bad["i_d"] = np.array(["a", "b"])
+    np.savez(p4, **bad)
+    with pytest.raises(ValueError, match=r"array 'i_d' must be 1-D numeric"):
+        read_npz(p4, T_s=T_S)
+    p5 = tmp_path / "short.npz"
+    bad = dict(cols)
+    bad["l"] = bad["l"][:-1]
+    np.savez(p5, **bad)
+    with pytest.raises(ValueError, match=r"`l` must have length 300"):
+        read_npz(p5, T_s=T_S)
