@@ -65,12 +65,16 @@ class GenEig:
         Second smallest finite generalized eigenvalue (``inf`` when there is none).
     rank : int
         Numerical rank of ``S``.
+    last_scaled : float
+        ``|t_last| / |t|`` of the minimiser in the equilibrated coordinates (a
+        units-independent measure of how far the solution is from "no solution").
     """
 
     value: float
     vector: np.ndarray
     next_value: float
     rank: int
+    last_scaled: float
 
 
 def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL_RTOL) -> GenEig:
@@ -144,10 +148,11 @@ def min_generalized_eig(C: np.ndarray, S: np.ndarray, *, null_rtol: float = NULL
     if r < S.shape[0]:
         b = -np.linalg.solve(L.T, np.linalg.solve(L, C0r @ a))
         t = t + U0 @ b
+    last_scaled = abs(float(t[-1])) / float(np.linalg.norm(t))
     t = sc * t
     t = t / np.linalg.norm(t)
     nxt = float(lam[1]) if lam.shape[0] > 1 else float("inf")
-    return GenEig(float(lam[0]), t, nxt, r)
+    return GenEig(float(lam[0]), t, nxt, r, last_scaled)
 
 
 def weighted_gram(D: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
@@ -183,15 +188,15 @@ def equilibrate(S: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (..., n)
-        :math:`c_j = S_{jj}^{-1/2}` where :math:`S_{jj} > 10^{-30} \max_k S_{kk}`, else
-        :math:`(\max_k S_{kk})^{-1/2}` (an exactly or practically zero variance keeps
-        the overall scale). Null-space tests on the scaled matrix are independent of
-        the units of the columns.
+        :math:`c_j = S_{jj}^{-1/2}` where :math:`S_{jj} > 10^{-300}`, else
+        :math:`(\max_k S_{kk})^{-1/2}` (a zero variance keeps the overall scale).
+        Null-space tests on the scaled matrix are independent of the units of the
+        columns.
     """
     d = np.diagonal(S, axis1=-2, axis2=-1)
     top = np.max(d, axis=-1, keepdims=True)
     top = np.where(top > 0, top, 1.0)
-    ok = d > 1e-30 * top
+    ok = d > 1e-300  # below that, 1/sqrt(d) would overflow the scaled products
     return np.where(ok, 1.0 / np.sqrt(np.where(ok, d, 1.0)), 1.0 / np.sqrt(top))
 
 

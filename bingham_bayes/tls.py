@@ -180,8 +180,14 @@ def _check_unique(lo: float, hi: float, scale: float, rtol: float, what: str) ->
         )
 
 
-def _theta_from_t(t: np.ndarray, what: str) -> np.ndarray:
-    if abs(t[-1]) <= EXISTENCE_TOL * np.linalg.norm(t):
+def _theta_from_t(t: np.ndarray, what: str, last_ratio: float | None = None) -> np.ndarray:
+    """``-t[:-1] / t[-1]``, or NoSolutionError when the last entry vanishes.
+
+    ``last_ratio`` is ``|t_last| / |t|`` measured in unit-free (whitened or
+    equilibrated) coordinates; default: measured on ``t`` itself.
+    """
+    ratio = abs(t[-1]) / np.linalg.norm(t) if last_ratio is None else last_ratio
+    if ratio <= EXISTENCE_TOL:
         raise NoSolutionError(
             f"no {what} solution: the last entry of the minimising vector is "
             f"{t[-1]:.3g} (the best-fitting hyperplane contains the output axis)"
@@ -410,7 +416,8 @@ def gtls(
         _, s, Vt = np.linalg.svd(Dp, full_matrices=N < n)
         s = np.concatenate([s, np.zeros(n - s.shape[0])])
         _check_unique(s[-1] ** 2, s[-2] ** 2, s[-2] ** 2, rtol, "generalized eigenvalues")
-        return _theta_from_t(E @ Vt[-1], "GTLS")
+        # v = E v' and (E v')_last = e22 v'_last: judge existence on the whitened v'
+        return _theta_from_t(E @ Vt[-1], "GTLS", last_ratio=abs(float(Vt[-1, -1])))
     raise ValueError(f"`method` must be 'eig' or 'gleser'; got {method!r}")
 
 
@@ -434,7 +441,7 @@ def _gtls_eig(C: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
             "dependent, so the GTLS problem is degenerate (0/0)"
         ) from None
     _check_unique(res.value, res.next_value, res.next_value, rtol, "generalized eigenvalues")
-    return _theta_from_t(res.vector, "GTLS")
+    return _theta_from_t(res.vector, "GTLS", last_ratio=res.last_scaled)
 
 
 def _gtls_rows(D: np.ndarray, S: np.ndarray, w: np.ndarray, *, rtol: float) -> np.ndarray:

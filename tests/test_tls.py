@@ -145,6 +145,11 @@ def test_gtls_independent_of_units():
     np.testing.assert_allclose(T.gtls(D, S), ref, rtol=1e-10)
     np.testing.assert_allclose(T.gtls(D, S, method="gleser"), ref, rtol=1e-9)
     np.testing.assert_allclose(T.gtls(D, np.broadcast_to(S, (N, 2, 2))), ref, rtol=1e-8)
+    # extreme units: x ~ 1e-14 (noise variance 1e-30), theta ~ 1e14: a solution exists
+    D2 = D * np.array([1e-8, 1.0])
+    ref2 = T.gtls(D2 * np.array([1e14, 1.0]), np.eye(2)) * 1e14
+    np.testing.assert_allclose(T.gtls(D2, np.diag([1e-28, 1.0])), ref2, rtol=1e-9)
+    np.testing.assert_allclose(T.gtls(D2, np.diag([1e-28, 1.0]), method="gleser"), ref2, rtol=1e-8)
     # and a negative variance is rejected whatever its size relative to the others
     with pytest.raises(ValueError, match="diagonal entry 0"):
         T.gtls(D, np.diag([-1e-12, 1.0]))
