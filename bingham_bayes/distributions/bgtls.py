@@ -745,6 +745,9 @@ class BGTLSPosterior:
         (:math:`t \propto E w`); :meth:`angular_logpdf` is the induced density of
         :math:`\theta`, which is the flat-prior kernel times the multivariate-Cauchy
         factor :math:`(t^T\Sigma t)^{-(m+1)/2}`.
+
+        The whitening depends on ``Sigma``: ``Bingham.kl`` between the directions of two
+        posteriors compares hyperplanes only when both share the same ``Sigma``.
         """
         return self._direction
 
