@@ -342,7 +342,8 @@ def gtls(
     Sigma : array_like, shape (m + 1, m + 1) or (N, m + 1, m + 1)
         Noise covariance of a row (symmetric positive **semi**-definite, up to scale),
         or one per row (heteroscedastic). Zero-variance (error-free) columns are
-        allowed: ``diag(0, ..., 0, s^2)`` is least squares, ``diag(0, I)`` mixed LS-TLS.
+        allowed: ``diag(0, ..., 0, s^2)`` is least squares, ``diag(0, I)`` mixed LS-TLS,
+        and a constant column of ones with zero variance fits an intercept.
     method : {"eig", "gleser"}, optional
         ``"eig"``: the smallest generalized eigenpair of :math:`(D^T D, \Sigma)`
         (Theorem 3, eq. 2.38), singular ``Sigma`` handled by exact elimination of its
