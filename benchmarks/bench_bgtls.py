@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import importlib
 import json
 import os
 import platform
@@ -41,8 +42,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from bingham_bayes import tls as T  # noqa: E402
 from bingham_bayes.distributions.bgtls import BGTLSPosterior  # noqa: E402
+
+T = importlib.import_module("bingham_bayes.tls")  # the module, not the re-exported function
 
 
 def _sigma(m: int) -> np.ndarray:

@@ -11,6 +11,7 @@ References used here share no code with ``bingham_bayes.tls``:
 * ``odrpack`` (weighted orthogonal distance regression) for per-row covariances.
 """
 
+import importlib
 import warnings
 
 import numpy as np
@@ -20,7 +21,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import optimize
 
-from bingham_bayes import tls as T
+# the module (``bingham_bayes.tls`` may be re-exported as the function of that name)
+T = importlib.import_module("bingham_bayes.tls")
 
 
 def _data(rng, N, theta, Sigma, x_scale=2.0):

@@ -36,7 +36,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
-from .. import tls as _tls
+
+# names, not the module: `bingham_bayes.tls` may be re-exported as the function
+from ..tls import (
+    NonUniqueSolutionWarning,
+    _as_data,
+    _as_sigma,
+    _as_weights,
+    _gtls_eig,
+    as_row_sigmas,
+)
 from .bingham import Bingham
 from .normal import Normal
 
@@ -70,7 +79,7 @@ def conjugate_prior(samples: ArrayLike, *, weights: ArrayLike | None = None) -> 
     P = _validate.as_finite_array(samples, "samples", ndim=2)
     if P.shape[1] < 2:
         raise ValueError(f"`samples` must have at least 2 columns; got shape {P.shape}")
-    w = _tls._as_weights(weights, P.shape[0])
+    w = _as_weights(weights, P.shape[0])
     return -0.5 * (P * w[:, None]).T @ P
 
 
@@ -206,7 +215,7 @@ class BGTLSPosterior:
         n = S.shape[0]
         if n < 2:
             raise ValueError(f"`Sigma` must be at least 2 x 2 (m >= 1); got shape {S.shape}")
-        S = _tls._as_sigma(S, n)
+        S = _as_sigma(S, n)
         _check_t_sigma(S)
         Om = _validate.as_finite_array(Omega, "Omega")
         if Om.shape != (n, n):
@@ -292,7 +301,7 @@ class BGTLSPosterior:
             :math:`\Phi_p`, :math:`\Phi_p` with per-row ``Sigma``, or ``forgetting``
             outside (0, 1].
         """
-        D = _tls._as_data(D, min_rows=0)
+        D = _as_data(D, min_rows=0)
         N, n = D.shape
         m = n - 1
         lam = _validate.as_forgetting(forgetting)
@@ -322,7 +331,7 @@ class BGTLSPosterior:
                     "a conjugate `prior` (Phi_p) needs a common Sigma; with per-row Sigma "
                     "pass a Normal prior or prepend the prior samples as rows"
                 )
-            S = _tls.as_row_sigmas(S_raw, N, n)
+            S = as_row_sigmas(S_raw, N, n)
             w = np.ones(N) if w is None else w
             return cls._from_rows(D, S, w, prior=normal, n=N, neff=neff, forgetting=lam)
         Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
@@ -402,7 +411,7 @@ class BGTLSPosterior:
         Sn = _validate.as_finite_array(Sigma_new, "Sigma_new")
         if Sn.ndim == 2:
             Sn = np.broadcast_to(Sn, (M,) + Sn.shape)
-        Sn = _tls.as_row_sigmas(Sn, M, n, name="Sigma_new")
+        Sn = as_row_sigmas(Sn, M, n, name="Sigma_new")
         D0, S0, w0 = self._rows
         return self._from_rows(
             np.concatenate([D0, D]),
@@ -603,14 +612,14 @@ class BGTLSPosterior:
         m = self._m
         if self._rows is None:
             if self._prior is None:
-                return _tls._gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
+                return _gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
             theta0 = None
             if np.any(self._Omega):
                 # only a starting point: its non-uniqueness is the prior's to resolve
                 with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", _tls.NonUniqueSolutionWarning)
+                    warnings.simplefilter("ignore", NonUniqueSolutionWarning)
                     try:
-                        theta0 = _tls._gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
+                        theta0 = _gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
                     except ValueError:
                         theta0 = None
         else:
@@ -620,9 +629,9 @@ class BGTLSPosterior:
                 S_bar = np.einsum("n,nij->ij", w, S) / float(w.sum())
                 with warnings.catch_warnings():
                     if self._prior is not None:
-                        warnings.simplefilter("ignore", _tls.NonUniqueSolutionWarning)
+                        warnings.simplefilter("ignore", NonUniqueSolutionWarning)
                     try:
-                        theta0 = _tls._gtls_eig(_linalg.weighted_gram(D, w), S_bar, rtol=1e-10)
+                        theta0 = _gtls_eig(_linalg.weighted_gram(D, w), S_bar, rtol=1e-10)
                     except ValueError:
                         if self._prior is None:
                             raise
@@ -644,7 +653,7 @@ class BGTLSPosterior:
             warnings.warn(
                 f"the damped Newton MAP search stopped after {best.iterations} steps without "
                 "meeting its tolerance",
-                _tls.NonUniqueSolutionWarning,
+                NonUniqueSolutionWarning,
                 stacklevel=3,
             )
         return best.x

@@ -9,6 +9,7 @@
 Random tests use fixed-seed generators; Monte Carlo tolerances are 5 standard errors.
 """
 
+import importlib
 import warnings
 
 import numpy as np
@@ -16,10 +17,12 @@ import pytest
 import torch
 from scipy import integrate, optimize
 
-from bingham_bayes import tls as T
 from bingham_bayes.distributions.bgtls import BGTLSPosterior, conjugate_prior, simulate_eiv
 from bingham_bayes.distributions.bingham import Bingham
 from bingham_bayes.distributions.normal import Normal
+
+# the module (``bingham_bayes.tls`` may be re-exported as the function of that name)
+T = importlib.import_module("bingham_bayes.tls")
 
 SIGMA_63 = np.array([[2.0, 0.3], [0.3, 0.7]])  # thesis Sec. 6.3, Sigma_1
 
