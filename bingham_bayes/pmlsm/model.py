@@ -368,7 +368,7 @@ def state_derivative(params: Params, state: ArrayLike, u: ArrayLike) -> np.ndarr
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Truth:
     """Noise-free signals of a simulation, in the record's units.
 
@@ -417,7 +417,7 @@ class Truth:
         return np.stack([getattr(self, c) for c in CHANNELS], axis=1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MeasurementRecord:
     """Sampled (noisy) motor signals with their metadata.
 
@@ -882,7 +882,7 @@ def prbs(
         positive, ``order`` outside 2..16 or ``amplitude`` of the wrong shape.
     """
     n = _check_n(n)
-    channels = _check_n(channels) if channels is not None else 2
+    channels = _check_n(channels)
     T_s, T_u = _positive(T_s, "T_s"), _positive(T_u, "T_u")
     amp = _validate.as_finite_array(amplitude, "amplitude")
     amp = np.broadcast_to(amp, (channels,)) if amp.ndim == 0 else amp

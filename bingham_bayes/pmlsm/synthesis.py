@@ -487,7 +487,8 @@ def synthesized_covariance(
     Raises
     ------
     ValueError
-        As :func:`row_moments`, or for an unknown ``how`` / ``signals``.
+        As :func:`row_moments`, for an unknown ``how`` / ``signals``, or for a record
+        without truth and ``signals="true"``.
 
     Notes
     -----
@@ -503,9 +504,12 @@ def synthesized_covariance(
     if isinstance(data, MeasurementRecord):
         T_s = data.T_s if T_s is None else T_s
         pole_pitch = data.pole_pitch if pole_pitch is None else pole_pitch
-        data = data.truth.signals() if (signals == "true" and data.truth is not None) else (
-            data.signals()
-        )
+        if signals == "true" and data.truth is None:
+            raise ValueError(
+                "`data` is a record without noise-free truth; pass signals='measured' to "
+                "evaluate the covariance on its measured signals"
+            )
+        data = data.truth.signals() if signals == "true" else data.signals()
     sig, T_s, pole_pitch = _as_signals(data, T_s, pole_pitch)
     if how == "thesis":
         op = operating_point(sig)

@@ -337,6 +337,7 @@ def validate(
     speed: ArrayLike | None = None,
     pole_pitch: float | None = None,
     skip: int = 0,
+    initial_current: tuple[float, float] | None = None,
     method: Literal["zoh", "solve_ivp"] = "zoh",
 ) -> ValidationResult:
     """Simulate the currents of held-out data with ``theta`` and score them (section 7.5).
@@ -355,6 +356,9 @@ def validate(
         Overrides the record's pole pitch (position unit).
     skip : int, optional
         Leading samples excluded from the MSE (ATO start-up transient).
+    initial_current : tuple of float, optional
+        ``(i_d, i_q)`` at the first sample [A]; default the measured first currents
+        (their noise decays with the electrical time constants).
     method : {"zoh", "solve_ivp"}, optional
         As in :func:`simulate_currents`.
 
@@ -380,7 +384,10 @@ def validate(
     v = ato_speed(record.l, T_s=record.T_s, P=P) if speed is None else speed
     i_d_hat, i_q_hat = simulate_currents(
         theta, record.u_d, record.u_q, v, T_s=record.T_s, pole_pitch=pitch,
-        initial_current=(record.i_d[0], record.i_q[0]), method=method,
+        initial_current=(
+            (record.i_d[0], record.i_q[0]) if initial_current is None else initial_current
+        ),
+        method=method,
     )
     s = slice(int(skip), None)
     mse = validation_mse(record.i_d[s], record.i_q[s], i_d_hat[s], i_q_hat[s])

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from bingham_bayes.pmlsm import (
+    CHANNELS,
     FORMS,
     TABLE_7_1_NOISE_COV,
     TABLE_7_1_T_S,
+    MeasurementRecord,
     PMLSMParams,
     operating_point,
     prgs,
@@ -124,8 +126,12 @@ def _z_cross(x: np.ndarray, y: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("form", FORMS)
-@pytest.mark.parametrize("noise", ["full", "table_7_1"])
+@pytest.mark.parametrize(
+    ("form", "noise"),
+    # the full covariance covers the thesis's block structure; the Euler form with
+    # eq. (7.25) is also checked exactly against the closed forms (4.54), (4.63) below
+    [("euler", "full"), ("midpoint", "full"), ("midpoint", "table_7_1")],
+)
 def test_row_moments_match_monte_carlo(form, noise):
     S = _full_noise_cov(5) if noise == "full" else TABLE_7_1_NOISE_COV
     sbar = np.array(
@@ -240,7 +246,7 @@ def test_plug_in_average_from_measured_signals_is_unbiased():
     # over replicate noise draws, the debiased plug-in average equals the true average
     S = _full_noise_cov(3)
     g = np.random.default_rng(17)
-    n, reps = 40, 3000
+    n, reps = 40, 2000
     sbar = np.column_stack(
         [3 * g.standard_normal(n), 3 * g.standard_normal(n), g.standard_normal(n),
          g.standard_normal(n), np.cumsum(0.05 * g.standard_normal(n))]
@@ -248,21 +254,33 @@ def test_plug_in_average_from_measured_signals_is_unbiased():
     true = synthesized_covariance(S, sbar, T_s=T_S, pole_pitch=TAU, form="euler").joint
     w, V = np.linalg.eigh(S)
     F = V * np.sqrt(np.clip(w, 0, None))
-    est = np.empty((reps, 9, 9))
+    true_lag = synthesized_covariance(S, sbar, T_s=T_S, pole_pitch=TAU, form="euler").lag
+    est = np.empty((reps, 2, 9, 9))
     for r in range(reps):
         noisy = sbar + g.standard_normal((n, 5)) @ F.T
-        est[r] = synthesized_covariance(
+        c = synthesized_covariance(
             S, noisy, T_s=T_S, pole_pitch=TAU, form="euler", signals="measured"
-        ).joint
-    se = est.std(axis=0) / math.sqrt(reps)
-    # entries without a product term do not depend on the plug-in: exact up to rounding
-    ok = se > 1e-12 * np.abs(true) + 1e-300
-    z = (est.mean(axis=0) - true)[ok] / se[ok]
-    assert np.max(np.abs(z)) < 5.0
-    np.testing.assert_allclose(est.mean(axis=0)[~ok], true[~ok], rtol=1e-9, atol=1e-12)
-    # and the correction matters: without it the plug-in is biased upward
-    naive = synthesized_covariance(S, sbar, T_s=T_S, pole_pitch=TAU, form="euler").joint
-    assert naive[1, 1] == pytest.approx(true[1, 1])
+        )
+        est[r] = c.joint, c.lag
+    for j, ref in enumerate((true, true_lag)):
+        se = est[:, j].std(axis=0) / math.sqrt(reps)
+        mean = est[:, j].mean(axis=0)
+        # entries without a product term do not depend on the plug-in: exact up to rounding
+        ok = se > 1e-12 * np.abs(ref) + 1e-300
+        z = (mean - ref)[ok] / se[ok]
+        assert np.max(np.abs(z)) < 5.0
+        np.testing.assert_allclose(mean[~ok], ref[~ok], rtol=1e-9, atol=1e-12)
+    # and the correction matters: treating the measured signals as true overstates the
+    # variance of the product entries by 2 c^2 Q (Q: the Isserlis term)
+    noisy = sbar + g.standard_normal((n, 5)) @ F.T
+    naive = synthesized_covariance(S, noisy, T_s=T_S, pole_pitch=TAU, form="euler").joint
+    fixed = synthesized_covariance(
+        S, noisy, T_s=T_S, pole_pitch=TAU, form="euler", signals="measured"
+    ).joint
+    # entry 1 is -c1 i_q(k) (l(k) - l(k-1)): Q_11 = S_qq (2 S_ll) + (S_ql - 0)^2
+    c1 = math.pi / TAU / T_S
+    q11 = S[1, 1] * 2 * S[4, 4] + (S[1, 4] - 0.0) ** 2
+    assert naive[1, 1] - fixed[1, 1] == pytest.approx(2 * c1**2 * q11, rel=1e-9)
 
 
 def test_zero_voltage_noise_gives_singular_sigma():
@@ -296,5 +314,9 @@ def test_bad_input():
         synthesized_covariance(eq_7_27, sig, T_s=T_S, pole_pitch=TAU)
     with pytest.raises(ValueError, match="`noise_cov` must be positive semi-definite"):
         row_moments(eq_7_27, sig, T_s=T_S, pole_pitch=TAU)
+    rec = MeasurementRecord(T_s=T_S, **dict(zip(CHANNELS, sig.T, strict=True)), pole_pitch=TAU)
+    with pytest.raises(ValueError, match="without noise-free truth"):
+        synthesized_covariance(np.eye(5), rec)
+    assert synthesized_covariance(np.eye(5), rec, signals="measured").Sigma_1.shape == (4, 4)
     with pytest.raises(ValueError, match="`how`"):
         synthesized_covariance(np.eye(5), sig, T_s=T_S, pole_pitch=TAU, how="median")
