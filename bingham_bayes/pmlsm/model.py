@@ -168,8 +168,15 @@ class PMLSMParams:
         object.__setattr__(self, "p_p", _pole_pairs(self.p_p))
 
     @classmethod
-    def table_7_1(cls) -> PMLSMParams:
-        """Return the simulated motor of Tab. 7.1 (``p_p = 1``, not given there).
+    def table_7_1(cls, *, p_p: int = 1) -> PMLSMParams:
+        """Return the simulated motor of Tab. 7.1 (``p_p`` is not given there).
+
+        Parameters
+        ----------
+        p_p : int, optional
+            Pole pairs (default 1). It scales the force, hence the speeds the random
+            voltages produce, hence how well ``Psi_PM`` and the speed-product terms are
+            identified.
 
         Returns
         -------
@@ -179,7 +186,7 @@ class PMLSMParams:
         """
         return cls(
             L_d=405e-6, L_q=665e-6, R=0.380, Psi_PM=25.94e-3, tau_s=30e-3, M=1.98, B=1.0,
-            F_L=0.0, p_p=1,
+            F_L=0.0, p_p=p_p,
         )
 
     @property

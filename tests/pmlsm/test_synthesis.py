@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bingham_bayes.pmlsm import (
     CHANNELS,
@@ -89,6 +91,24 @@ def test_noise_free_recovery_euler_vs_midpoint(table_7_1_run):
     assert err["euler"][1][1] == pytest.approx(pred_q, abs=3e-3)
     assert abs(err["midpoint"][0][0]) < abs(err["euler"][0][0]) / 50
     assert abs(err["midpoint"][1][1]) < abs(err["euler"][1][1]) / 50
+
+
+@settings(max_examples=25, deadline=None)
+@given(scale=st.floats(1e-4, 1e4), form=st.sampled_from(FORMS))
+def test_position_unit_cancels(scale, form):
+    # l and pole_pitch in any common unit (mm, m, rad): D1, D2 and Sigma are unchanged
+    g = np.random.default_rng(3)
+    s = g.standard_normal((20, 5)) * [3, 3, 2, 2, 10]
+    S = _full_noise_cov(1)
+    a = synthesize(s, T_s=T_S, pole_pitch=TAU, form=form)
+    s2 = s * [1, 1, 1, 1, scale]
+    S2 = S * np.outer([1, 1, 1, 1, scale], [1, 1, 1, 1, scale])
+    b = synthesize(s2, T_s=T_S, pole_pitch=TAU * scale, form=form)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-9 * np.max(np.abs(x)))
+    ca = synthesized_covariance(S, s, T_s=T_S, pole_pitch=TAU, form=form).joint
+    cb = synthesized_covariance(S2, s2, T_s=T_S, pole_pitch=TAU * scale, form=form).joint
+    np.testing.assert_allclose(cb, ca, rtol=1e-9, atol=1e-9 * np.max(np.abs(ca)))
 
 
 # ------------------------------------------------------------------ Monte Carlo checks
