@@ -1,0 +1,909 @@
+r"""Compare Laplace, variational, MCMC and exact answers for one posterior.
+
+:func:`compare` runs each requested method on a posterior in :math:`\theta` (Lebesgue
+measure on :math:`\mathbb R^m`) and collects, per method, the marginal mean, standard
+deviation, median and central credible interval of every parameter, the KL divergence to
+the ground truth in both directions (:func:`bingham_bayes.approx.ground_truth.kl`, with
+its error estimate) and the wall time. The result, :class:`Comparison`, prints as a
+table, converts to a pandas ``DataFrame`` and plots the densities (thesis Figs. 6.1,
+6.2).
+
+Methods
+-------
+``"laplace"``
+    ``posterior.laplace()``, a :class:`~bingham_bayes.distributions.normal.Normal`.
+``"vb"``
+    ``posterior.vb()`` (Gaussian variational Bayes; normal-prior TLS posterior only).
+``"mcmc"``
+    :func:`samplers.run` with an independence Metropolis kernel whose Student-t
+    proposal is centred on the Laplace fit (or an adaptive random walk), on
+    ``posterior.logpdf``; R-hat and bulk / tail ESS from ArviZ.
+``"exact"``
+    Exact i.i.d. draws where the posterior has an exact sampler (``BTLSPosterior``),
+    otherwise the quadrature-normalised density itself (m <= 2): moments, median and
+    quantiles by a fine tensor grid.
+
+A method that does not apply to the posterior is reported as unavailable, with the
+reason, never silently dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import integrate, interpolate
+
+from ..distributions.bgtls import BGTLSPosterior
+from ..distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
+from ..distributions.normal import Normal
+from .ground_truth import GroundTruth, KLResult, ground_truth, kl
+
+__all__ = ["METHODS", "Comparison", "MethodResult", "compare"]
+
+#: The methods :func:`compare` knows, in their default order.
+METHODS = ("laplace", "vb", "mcmc", "exact")
+
+#: Half-width (in Laplace standard deviations) and points per axis of the grids on which
+#: the quadrature-normalised truth is summarised (m = 1, m = 2). The trapezoid rule on a
+#: smooth, fast-decaying integrand with 0.01 (m = 1) or 0.05 (m = 2) standard deviations
+#: per step is accurate far beyond Monte Carlo precision; the half-widths cover the long
+#: skewed tail of the small-N normal-prior posterior (tests/approx/test_ground_truth.py
+#: needs 30 sd at N = 50).
+_GRID = {1: (40.0, 8001), 2: (30.0, 1201)}
+
+_HEAVY_NOTE = "no finite mean or sd: the exact theta density has Cauchy-type tails"
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    r"""What one method of :func:`compare` gave.
+
+    Attributes
+    ----------
+    method : str
+        Method name.
+    available : bool
+        Whether the method applies to the posterior.
+    reason : str
+        Why it is unavailable (empty when available).
+    mean, sd, median, lower, upper : numpy.ndarray or None, shape (m,)
+        Marginal mean, standard deviation, median and central interval endpoints
+        (``nan`` mean / sd where they do not exist).
+    kl_q_truth, kl_truth_q : KLResult or None
+        :math:`KL(q \| p)` and :math:`KL(p \| q)` of the method's density ``q`` to the
+        ground truth ``p``; ``None`` where not estimated (sample-based methods, no
+        ground truth).
+    wall_time : float
+        Seconds the method itself took (fit or sampling; not the KL computation).
+    diagnostics : dict
+        MCMC: ``rhat`` (largest), ``ess_bulk`` and ``ess_tail`` (smallest over
+        parameters), ``acceptance`` (mean acceptance probability).
+    approximation : Normal or None
+        The fitted density for ``laplace`` / ``vb``.
+    draws : numpy.ndarray or None, shape (n, m)
+        Draws for ``mcmc`` and for exact sampling.
+    note : str
+        Remarks (e.g. why the mean is missing).
+    """
+
+    method: str
+    available: bool
+    reason: str = ""
+    mean: np.ndarray | None = None
+    sd: np.ndarray | None = None
+    median: np.ndarray | None = None
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    kl_q_truth: KLResult | None = None
+    kl_truth_q: KLResult | None = None
+    wall_time: float = 0.0
+    diagnostics: dict[str, float] = field(default_factory=dict)
+    approximation: Normal | None = None
+    draws: np.ndarray | None = None
+    note: str = ""
+
+
+class Comparison:
+    """Table of :class:`MethodResult` for one posterior; returned by :func:`compare`.
+
+    Parameters
+    ----------
+    posterior : object
+        The compared posterior.
+    results : sequence of MethodResult
+        One per requested method, in the requested order.
+    truth : GroundTruth or None
+        The ground truth used for the KL divergences.
+    truth_reason : str
+        Why there is no ground truth (empty if there is one).
+    prob : float
+        Probability content of the central intervals.
+    names : sequence of str
+        Parameter names.
+    truth_grid : tuple or None
+        ``(axes, density)`` of the normalised truth on a grid (m <= 2), for plots.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from bingham_bayes.distributions.btls import BTLSPosterior
+    >>> rng = np.random.default_rng(0)
+    >>> x = rng.standard_normal(200)
+    >>> D = np.column_stack([x, 1.8 * x]) + 0.3 * rng.standard_normal((200, 2))
+    >>> table = compare(BTLSPosterior.from_data(D, 0.09), methods=("laplace", "vb"), rng=0)
+    >>> table["vb"].available
+    False
+    """
+
+    def __init__(
+        self,
+        posterior: Any,
+        results: Sequence[MethodResult],
+        *,
+        truth: GroundTruth | None,
+        truth_reason: str,
+        prob: float,
+        names: Sequence[str],
+        truth_grid: tuple[list[np.ndarray], np.ndarray] | None = None,
+    ):
+        self.posterior = posterior
+        self.results = tuple(results)
+        self.truth = truth
+        self.truth_reason = truth_reason
+        self.prob = prob
+        self.names = tuple(names)
+        self.truth_grid = truth_grid
+
+    # ------------------------------------------------------------------ access
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """Method names in table order."""
+        return tuple(r.method for r in self.results)
+
+    def __getitem__(self, method: str) -> MethodResult:
+        for r in self.results:
+            if r.method == method:
+                return r
+        raise KeyError(f"no method {method!r} in this comparison; have {self.methods}")
+
+    def __iter__(self) -> Iterator[MethodResult]:
+        return iter(self.results)
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    # ------------------------------------------------------------------ printing
+    def __str__(self) -> str:
+        pct = 100.0 * self.prob
+        lo_name = f"{50 - pct / 2:.4g}%"
+        hi_name = f"{50 + pct / 2:.4g}%"
+        head = [
+            "method",
+            "param",
+            "mean",
+            "sd",
+            "median",
+            lo_name,
+            hi_name,
+            "KL(q||p)",
+            "KL(p||q)",
+            "time [s]",
+        ]
+        rows: list[list[str]] = []
+        notes: list[str] = []
+        for r in self.results:
+            if not r.available:
+                rows.append([r.method, "-", "n/a"] + [""] * 7)
+                notes.append(f"{r.method}: not available: {r.reason}")
+                continue
+            for j, name in enumerate(self.names):
+                first = j == 0
+                rows.append(
+                    [
+                        r.method if first else "",
+                        name,
+                        _num(r.mean[j]),
+                        _num(r.sd[j]),
+                        _num(r.median[j]),
+                        _num(r.lower[j]),
+                        _num(r.upper[j]),
+                        _kl_str(r.kl_q_truth) if first else "",
+                        _kl_str(r.kl_truth_q) if first else "",
+                        f"{r.wall_time:.3g}" if first else "",
+                    ]
+                )
+            extra = []
+            if r.diagnostics:
+                d = r.diagnostics
+                extra.append(
+                    f"R-hat {d['rhat']:.4f}, ESS bulk {d['ess_bulk']:.0f}, "
+                    f"tail {d['ess_tail']:.0f}, acceptance {d['acceptance']:.2f}"
+                )
+            if r.note:
+                extra.append(r.note)
+            if extra:
+                notes.append(f"{r.method}: " + "; ".join(extra))
+        widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(head)]
+        lines = [f"{type(self.posterior).__name__}: m = {len(self.names)}; " + self._truth_line()]
+        lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip())
+        lines.append("  ".join("-" * w for w in widths))
+        for row in rows:
+            lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+        if notes:
+            lines.append("")
+            lines.extend(notes)
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return self.__str__()
+
+    def _repr_pretty_(self, p: Any, cycle: bool) -> None:
+        """IPython pretty printer: the table."""
+        p.text(self.__str__())
+
+    def _truth_line(self) -> str:
+        if self.truth is None:
+            return f"no ground truth ({self.truth_reason}); KL not estimated"
+        if isinstance(self.truth.posterior, BTLSPosterior):
+            kind = "exact Bingham normaliser"
+        elif len(self.names) <= 2:
+            kind = "quadrature normaliser"
+        else:
+            kind = "importance-sampling normaliser"
+        tails = "; Cauchy-type tails, KL(p||normal) = inf" if self.truth.heavy_tailed else ""
+        return (
+            f"ground truth p: {kind} (log Z = {self.truth.log_z:.10g} +- "
+            f"{self.truth.log_z_se:.2g}){tails}; q is the method's density"
+        )
+
+    # ------------------------------------------------------------------ export
+    def to_dict(self) -> list[dict[str, Any]]:
+        """One flat record per (method, parameter), JSON-friendly.
+
+        Returns
+        -------
+        list of dict
+            Keys ``method``, ``available``, ``reason``, ``param``, ``mean``, ``sd``,
+            ``median``, ``lower``, ``upper``, ``kl_q_truth``, ``kl_q_truth_se``,
+            ``kl_truth_q``, ``kl_truth_q_se``, ``wall_time`` and the diagnostics.
+        """
+        out = []
+        for r in self.results:
+            base: dict[str, Any] = {
+                "method": r.method,
+                "available": r.available,
+                "reason": r.reason,
+                "wall_time": r.wall_time,
+                "kl_q_truth": None if r.kl_q_truth is None else r.kl_q_truth.value,
+                "kl_q_truth_se": None if r.kl_q_truth is None else r.kl_q_truth.se,
+                "kl_truth_q": None if r.kl_truth_q is None else r.kl_truth_q.value,
+                "kl_truth_q_se": None if r.kl_truth_q is None else r.kl_truth_q.se,
+                **r.diagnostics,
+            }
+            if not r.available:
+                out.append({**base, "param": None})
+                continue
+            for j, name in enumerate(self.names):
+                out.append(
+                    {
+                        **base,
+                        "param": name,
+                        "mean": float(r.mean[j]),
+                        "sd": float(r.sd[j]),
+                        "median": float(r.median[j]),
+                        "lower": float(r.lower[j]),
+                        "upper": float(r.upper[j]),
+                    }
+                )
+        return out
+
+    def to_dataframe(self):
+        """Return the table as a ``pandas.DataFrame`` (one row per method and parameter).
+
+        Returns
+        -------
+        pandas.DataFrame
+            The records of :meth:`to_dict`.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed.
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - pandas comes with arviz
+            raise ImportError("to_dataframe() needs pandas; print the table instead") from exc
+        return pd.DataFrame.from_records(self.to_dict())
+
+    # ------------------------------------------------------------------ plotting
+    def plot(
+        self,
+        *,
+        ax: Any = None,
+        scale: str = "max",
+        bins: int = 60,
+        max_points: int = 2000,
+    ) -> Any:
+        """Overlay the densities (thesis Figs. 6.1, 6.2).
+
+        m = 1: one panel with the ground truth, the normal approximations and
+        histograms of the draws. m >= 2: a corner plot of pairwise marginals (lower
+        triangle: contours of the truth (m = 2) and of the normal fits at 1, 2, 3
+        standard deviations, draws as points; diagonal: 1-D marginals).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes for m = 1 (a new figure if omitted). Ignored for m >= 2.
+        scale : {"max", "density"}, optional
+            ``"max"``: every curve scaled to maximum one (as in the thesis);
+            ``"density"``: probability densities.
+        bins : int, optional
+            Histogram bins of the draws.
+        max_points : int, optional
+            Most draws drawn as points per method in the 2-D panels.
+
+        Returns
+        -------
+        matplotlib.axes.Axes or matplotlib.figure.Figure
+            The axes (m = 1) or the figure (m >= 2).
+
+        Raises
+        ------
+        ValueError
+            For an unknown ``scale`` or a non-positive ``bins``.
+        """
+        if scale not in ("max", "density"):
+            raise ValueError(f"`scale` must be 'max' or 'density'; got {scale!r}")
+        bins = _as_int(bins, "bins", 1)
+        max_points = _as_int(max_points, "max_points", 1)
+        import matplotlib.pyplot as plt
+
+        m = len(self.names)
+        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        avail = [r for r in self.results if r.available]
+        color = {r.method: colors[(i + 1) % len(colors)] for i, r in enumerate(avail)}
+        if m == 1:
+            if ax is None:
+                _, ax = plt.subplots(figsize=(6, 4))
+            self._plot_marginal(ax, 0, avail, color, scale, bins)
+            ax.set_xlabel(self.names[0])
+            ax.set_ylabel("density / max" if scale == "max" else "density")
+            ax.legend(frameon=False)
+            return ax
+        fig, axes = plt.subplots(m, m, figsize=(3.0 * m, 3.0 * m), squeeze=False)
+        for i in range(m):
+            for j in range(m):
+                a = axes[i, j]
+                if j > i:
+                    a.set_axis_off()
+                elif i == j:
+                    self._plot_marginal(a, i, avail, color, scale, bins)
+                else:
+                    self._plot_pair(a, j, i, avail, color, max_points)
+                if i == m - 1:
+                    a.set_xlabel(self.names[j])
+                if j == 0 and i > 0:
+                    a.set_ylabel(self.names[i])
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper right", frameon=False)
+        fig.tight_layout()
+        return fig
+
+    def _range(self, j: int) -> tuple[float, float]:
+        lows, highs = [], []
+        for r in self.results:
+            if r.available:
+                half = r.upper[j] - r.lower[j]
+                lows.append(r.lower[j] - 0.6 * half)
+                highs.append(r.upper[j] + 0.6 * half)
+        return min(lows), max(highs)
+
+    def _plot_marginal(self, ax, j, avail, color, scale, bins) -> None:
+        lo, hi = self._range(j)
+        x = np.linspace(lo, hi, 600)
+
+        def show(y):
+            return y / np.max(y) if scale == "max" and np.max(y) > 0 else y
+
+        if self.truth_grid is not None:
+            axes_, dens = self.truth_grid
+            marg = dens if dens.ndim == 1 else _grid_marginal(axes_, dens, j)
+            keep = (axes_[j] >= lo) & (axes_[j] <= hi)
+            ax.plot(axes_[j][keep], show(marg[keep]), color="k", lw=2, label="truth")
+        for r in avail:
+            if r.approximation is not None:
+                q = r.approximation.marginal([j])
+                y = q.pdf(x[:, None])
+                ax.plot(x, show(y), color=color[r.method], label=r.method)
+            elif r.draws is not None:
+                h, edges = np.histogram(r.draws[:, j], bins=bins, range=(lo, hi), density=True)
+                h = h * np.mean((r.draws[:, j] >= lo) & (r.draws[:, j] <= hi))
+                ax.stairs(show(h), edges, color=color[r.method], label=f"{r.method} (draws)")
+
+    def _plot_pair(self, ax, jx, jy, avail, color, max_points) -> None:
+        if self.truth_grid is not None and len(self.names) == 2:
+            axes_, dens = self.truth_grid
+            levels = _hdr_levels(dens)
+            ax.contour(axes_[0], axes_[1], dens.T, levels=levels, colors="k")
+        t = np.linspace(0.0, 2.0 * math.pi, 200)
+        circle = np.stack([np.cos(t), np.sin(t)], axis=1)
+        for r in avail:
+            if r.approximation is not None:
+                q = r.approximation.marginal([jx, jy])
+                L = np.linalg.cholesky(q.cov)
+                for k in (1.0, 2.0, 3.0):
+                    e = q.mean + k * circle @ L.T
+                    ax.plot(e[:, 0], e[:, 1], color=color[r.method], lw=1)
+            elif r.draws is not None:
+                step = max(1, r.draws.shape[0] // max_points)
+                pts = r.draws[::step]
+                ax.plot(pts[:, jx], pts[:, jy], ".", ms=1.5, alpha=0.4, color=color[r.method])
+        ax.set_xlim(*self._range(jx))
+        ax.set_ylim(*self._range(jy))
+
+
+# ---------------------------------------------------------------------- formatting
+def _num(x: float) -> str:
+    if x is None or not np.isfinite(x):
+        return "-" if x is None or np.isnan(x) else ("inf" if x > 0 else "-inf")
+    return f"{x:.5g}"
+
+
+def _kl_str(r: KLResult | None) -> str:
+    if r is None:
+        return "-"
+    if math.isinf(r.value):
+        return "inf"
+    if r.method != "monte carlo":  # exact, or quadrature with a negligible error
+        return f"{r.value:.3g}"
+    return f"{r.value:.3g}+-{r.se:.1g}"
+
+
+def _grid_marginal(axes_: list[np.ndarray], dens: np.ndarray, j: int) -> np.ndarray:
+    other = 1 - j
+    return np.trapezoid(dens, axes_[other], axis=other)
+
+
+def _hdr_levels(dens: np.ndarray) -> list[float]:
+    """Density levels enclosing 39%, 86%, 99% of the grid mass (1, 2, 3 sd in 2-D)."""
+    flat = np.sort(dens.ravel())[::-1]
+    cum = np.cumsum(flat) / flat.sum()
+    levels = [float(flat[np.searchsorted(cum, p)]) for p in (0.989, 0.865, 0.393)]
+    return sorted(set(levels))
+
+
+def _as_int(x: Any, name: str, minimum: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, int | np.integer):
+        raise TypeError(f"`{name}` must be an integer; got {type(x).__name__}")
+    if x < minimum:
+        raise ValueError(f"`{name}` must be >= {minimum}; got {x}")
+    return int(x)
+
+
+# ---------------------------------------------------------------------- ground truth
+class _KernelTruth(GroundTruth):
+    """Quadrature-normalised proper ``BGTLSPosterior`` kernel (Normal prior), m <= 2."""
+
+    def __init__(self, posterior: BGTLSPosterior):
+        from .. import _quadrature
+
+        lap = posterior.laplace()
+        ref = float(posterior.log_kernel(lap.mean))
+        val, err = _quadrature.integrate_peaked(
+            lambda x: np.exp(posterior.log_kernel(x) - ref), lap.mean, lap.cov
+        )
+        self.log_z, self.log_z_se = ref + math.log(val), err / val
+        self.heavy_tailed = False
+        self.posterior = posterior
+
+    def logpdf(self, theta):
+        """Normalised log density; see :meth:`GroundTruth.logpdf`."""
+        return self.posterior.log_kernel(theta) - self.log_z
+
+
+def _target(posterior: Any):
+    """Vectorised unnormalised log density of the posterior in theta."""
+    if isinstance(posterior, BGTLSPosterior):
+        return posterior.log_kernel
+    return posterior.logpdf
+
+
+def _make_truth(posterior: Any, rng: np.random.Generator, size: int):
+    """Ground truth (or None) and the reason when there is none."""
+    m = posterior.dim
+    if isinstance(posterior, BTLSPosterior | NormalPriorTLSPosterior):
+        return ground_truth(posterior, rng=rng, size=size), ""
+    if m <= 2:
+        return _KernelTruth(posterior), ""
+    return None, (f"the B-GTLS posterior is normalised by quadrature for m <= 2 only; here m = {m}")
+
+
+def _grid_summary(truth: GroundTruth, lap: Normal, prob: float):
+    """Mean, sd, median, interval and the grid of a quadrature-normalised truth (m <= 2)."""
+    m = truth.dim
+    width, n = _GRID[m]
+    axes_ = [
+        np.linspace(c - width * s, c + width * s, n) for c, s in zip(lap.mean, lap.std, strict=True)
+    ]
+    mesh = np.stack(np.meshgrid(*axes_, indexing="ij"), axis=-1)
+    dens = np.exp(truth.logpdf(mesh))
+    marg = [dens] if m == 1 else [_grid_marginal(axes_, dens, j) for j in range(m)]
+    q = np.array([0.5 * (1.0 - prob), 0.5, 0.5 * (1.0 + prob)])
+    stats = np.empty((m, 5))
+    for j in range(m):
+        x, f = axes_[j], marg[j]
+        # Simpson's rule and a monotone cubic inverse: O(h^3) quantiles (linear
+        # interpolation of a trapezoid CDF is only O(h^2): 2e-5 sd at h = 0.01 sd)
+        cdf = integrate.cumulative_simpson(f, x=x, initial=0.0)
+        total = cdf[-1]
+        cdf /= total
+        mean = float(integrate.simpson(x * f, x=x) / total)
+        var = float(integrate.simpson((x - mean) ** 2 * f, x=x) / total)
+        # strictly increasing nodes, away from the flat (underflowed) far tails
+        keep = np.concatenate([[True], np.diff(cdf) > 1e-14])
+        keep[1:] &= cdf[1:] < 1.0 - 1e-14
+        lo, med, hi = interpolate.PchipInterpolator(cdf[keep], x[keep])(q)
+        stats[j] = mean, math.sqrt(var), med, lo, hi
+    grid_out = (axes_, dens)
+    if m == 2:  # a coarser copy is enough for contour plots
+        grid_out = ([a[::4] for a in axes_], dens[::4, ::4])
+    return stats, grid_out
+
+
+def _sample_summary(x: np.ndarray, prob: float, moments: bool):
+    q = np.quantile(x, [0.5 * (1.0 - prob), 0.5, 0.5 * (1.0 + prob)], axis=0)
+    m = x.shape[1]
+    mean = x.mean(axis=0) if moments else np.full(m, np.nan)
+    sd = x.std(axis=0, ddof=1) if moments else np.full(m, np.nan)
+    return mean, sd, q[1], q[0], q[2]
+
+
+# ---------------------------------------------------------------------- methods
+def _normal_result(method, q: Normal, t0, truth, prob, rng, kl_size) -> MethodResult:
+    wall = time.perf_counter() - t0
+    lo, hi = q.interval(prob)
+    kq = kp = None
+    if truth is not None:
+        kq = kl(q, truth, size=kl_size, rng=rng)
+        kp = kl(truth, q, size=kl_size, rng=rng)
+    return MethodResult(
+        method,
+        True,
+        mean=q.mean,
+        sd=q.std,
+        median=q.mean,
+        lower=lo,
+        upper=hi,
+        kl_q_truth=kq,
+        kl_truth_q=kp,
+        wall_time=wall,
+        approximation=q,
+    )
+
+
+def _run_mcmc(posterior, lap: Normal, *, kernel, draws, chains, warmup, rng, progress, names):
+    import arviz as az
+
+    import samplers
+
+    m = posterior.dim
+    target = _target(posterior)
+    heavy = isinstance(posterior, BTLSPosterior)
+
+    def logdensity(x: np.ndarray) -> float:
+        return float(target(x))
+
+    if kernel == "independence":
+        # Heavier tails than the target bound the weight p/q: a Student-t with df
+        # degrees of freedom decays like |x|^-(df + m), the B-TLS density like
+        # |x|^-(m + 1), hence df = 1 there (Mengersen and Tweedie 1996).
+        df = 1.0 if heavy else 4.0
+        k = samplers.independence.kernel(lap.mean, 1.5 * lap.cov, df=df)
+    else:
+        k = samplers.rwm.kernel(cov=(2.38**2 / m) * lap.cov)
+    per_chain = max(1, -(-draws // chains))
+    starts = lap.mean + rng.standard_normal((chains, m)) * (2.0 * lap.std)
+    idata = samplers.run(
+        logdensity,
+        starts,
+        kernel=k,
+        chains=chains,
+        draws=per_chain,
+        warmup=warmup,
+        rng=rng,
+        progress=progress,
+        var_names=list(names),
+    )
+    x = np.stack([np.asarray(idata.posterior[n]).reshape(-1) for n in names], axis=1)
+    if chains > 1:
+        rhat = max(float(az.rhat(idata, var_names=[n])[n]) for n in names)
+    else:
+        rhat = math.nan
+    ess_b = min(float(az.ess(idata, var_names=[n], method="bulk")[n]) for n in names)
+    ess_t = min(float(az.ess(idata, var_names=[n], method="tail")[n]) for n in names)
+    acc = float(np.mean(np.asarray(idata.sample_stats["acceptance_rate"])))
+    diag = {"rhat": rhat, "ess_bulk": ess_b, "ess_tail": ess_t, "acceptance": acc}
+    return x, diag, idata
+
+
+def compare(
+    posterior: Any,
+    methods: Sequence[str] = METHODS,
+    *,
+    rng: np.random.Generator | int | None = None,
+    draws: int = 4000,
+    chains: int = 4,
+    warmup: int = 500,
+    kernel: str = "independence",
+    prob: float = 0.95,
+    progress: bool | None = None,
+    kl_size: int = 200_000,
+    names: Sequence[str] | None = None,
+) -> Comparison:
+    r"""Compare approximations of a posterior in :math:`\theta` with its ground truth.
+
+    Parameters
+    ----------
+    posterior : BTLSPosterior, NormalPriorTLSPosterior or BGTLSPosterior
+        A proper posterior on :math:`\mathbb R^m` (a ``BGTLSPosterior`` needs
+        :attr:`~BGTLSPosterior.is_proper`, e.g. a Normal prior).
+    methods : sequence of str, optional
+        Any of ``"laplace"``, ``"vb"``, ``"mcmc"``, ``"exact"`` (module docstring),
+        each at most once.
+    rng : numpy.random.Generator or int, optional
+        Seed or generator (MCMC, exact draws, Monte Carlo KL and normaliser for m > 2).
+    draws : int, optional
+        Draws kept for ``"mcmc"`` (in total over the chains) and exact draws.
+    chains : int, optional
+        MCMC chains (overdispersed starts around the Laplace fit).
+    warmup : int, optional
+        MCMC warm-up steps per chain.
+    kernel : {"independence", "rwm"}, optional
+        MCMC kernel: independence Metropolis with a Student-t proposal (scale 1.5 times
+        the Laplace covariance; 1 degree of freedom for the Cauchy-tailed B-TLS
+        density, 4 otherwise), or Haario-adaptive random-walk Metropolis.
+    prob : float, optional
+        Probability content of the central intervals.
+    progress : bool, optional
+        MCMC progress bar (default: only on a terminal).
+    kl_size : int, optional
+        Monte Carlo draws for KL divergences where quadrature is not used (m > 2).
+    names : sequence of str, optional
+        Parameter names; default ``theta0, theta1, ...``.
+
+    Returns
+    -------
+    Comparison
+        The table (print it, ``to_dataframe()``, ``plot()``).
+
+    Raises
+    ------
+    TypeError
+        If ``posterior`` is not a supported type, ``methods`` is not a sequence of
+        strings, or a count is not an integer.
+    ValueError
+        For an unknown or repeated method, an improper ``BGTLSPosterior``, ``prob``
+        outside (0, 1), ``draws`` < 2, ``chains`` < 1, ``warmup`` < 0, an unknown
+        ``kernel`` or wrong ``names``.
+
+    Notes
+    -----
+    The ground truth is :func:`bingham_bayes.approx.ground_truth.ground_truth`
+    (exactly normalised for B-TLS; quadrature for the normal prior with m <= 2,
+    importance sampling above), or a quadrature normaliser of the B-GTLS kernel with a
+    Normal prior (m <= 2). For the B-TLS density :math:`KL(p\|q) = \infty` for every
+    normal ``q`` and the mean does not exist (Cauchy-type tails); both are reported as
+    such. The ``"exact"`` row has KL 0 by definition; sample-based rows have no density,
+    hence no KL.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from bingham_bayes.distributions.btls import NormalPriorTLSPosterior
+    >>> rng = np.random.default_rng(1)
+    >>> x = rng.standard_normal(50)
+    >>> D = np.column_stack([x, 1.8 * x]) + np.sqrt(0.5) * rng.standard_normal((50, 2))
+    >>> post = NormalPriorTLSPosterior.from_data(D, 0.5, [5.0], [[100.0]])
+    >>> table = compare(post, methods=("laplace", "vb", "exact"), rng=0)
+    >>> table["vb"].kl_q_truth.value < table["laplace"].kl_q_truth.value
+    True
+    """
+    if not isinstance(posterior, BTLSPosterior | NormalPriorTLSPosterior | BGTLSPosterior):
+        raise TypeError(
+            "`posterior` must be a BTLSPosterior, NormalPriorTLSPosterior or "
+            f"BGTLSPosterior; got {type(posterior).__name__}"
+        )
+    if isinstance(posterior, BGTLSPosterior) and not posterior.is_proper:
+        raise ValueError(
+            "`posterior` is improper in theta (a flat or conjugate B-GTLS posterior with "
+            "noise on the regressors): give it a Normal prior, or compare its direction"
+        )
+    methods = _as_methods(methods)
+    draws = _as_int(draws, "draws", 2)
+    chains = _as_int(chains, "chains", 1)
+    warmup = _as_int(warmup, "warmup", 0)
+    kl_size = _as_int(kl_size, "kl_size", 2)
+    if kernel not in ("independence", "rwm"):
+        raise ValueError(f"`kernel` must be 'independence' or 'rwm'; got {kernel!r}")
+    try:
+        prob = float(prob)
+    except (TypeError, ValueError):
+        raise TypeError(f"`prob` must be a real number; got {type(prob).__name__}") from None
+    if not 0.0 < prob < 1.0:
+        raise ValueError(f"`prob` must lie in (0, 1); got {prob!r}")
+    if progress is not None and not isinstance(progress, bool | np.bool_):
+        raise TypeError(f"`progress` must be a bool or None; got {type(progress).__name__}")
+    m = posterior.dim
+    names = _as_names(names, m)
+    rng = np.random.default_rng(rng)
+    rng_truth, rng_mcmc, rng_exact, rng_kl = rng.spawn(4)
+
+    truth, truth_reason = _make_truth(posterior, rng_truth, kl_size)
+    heavy = truth is not None and truth.heavy_tailed
+    lap = posterior.laplace()  # the proposal / grid guide; timed separately below
+    truth_grid = None
+    results = []
+    for method in methods:
+        t0 = time.perf_counter()
+        if method == "laplace":
+            q = posterior.laplace()
+            results.append(_normal_result(method, q, t0, truth, prob, rng_kl, kl_size))
+        elif method == "vb":
+            if not hasattr(posterior, "vb"):
+                reason = "no variational approximation for " + (
+                    "the Bingham-prior posterior (the thesis's VB, eq. 5.33, needs a "
+                    "normal prior on theta)"
+                    if isinstance(posterior, BTLSPosterior)
+                    else "the B-GTLS posterior (implemented for the normal-prior "
+                    "B-TLS posterior only)"
+                )
+                results.append(MethodResult(method, False, reason))
+                continue
+            q = posterior.vb()
+            results.append(_normal_result(method, q, t0, truth, prob, rng_kl, kl_size))
+        elif method == "mcmc":
+            import arviz  # noqa: F401  (a slow first import, kept out of the timing)
+
+            t0 = time.perf_counter()
+            x, diag, _ = _run_mcmc(
+                posterior,
+                lap,
+                kernel=kernel,
+                draws=draws,
+                chains=chains,
+                warmup=warmup,
+                rng=rng_mcmc,
+                progress=progress,
+                names=names,
+            )
+            wall = time.perf_counter() - t0
+            mean, sd, med, lo, hi = _sample_summary(x, prob, moments=not heavy)
+            note = (_HEAVY_NOTE + "; median and interval from the draws") if heavy else ""
+            results.append(
+                MethodResult(
+                    method,
+                    True,
+                    mean=mean,
+                    sd=sd,
+                    median=med,
+                    lower=lo,
+                    upper=hi,
+                    wall_time=wall,
+                    diagnostics=diag,
+                    draws=x,
+                    note=note,
+                )
+            )
+        elif method == "exact":
+            if isinstance(posterior, BTLSPosterior):
+                x = posterior.sample((draws,), rng=rng_exact)
+                wall = time.perf_counter() - t0
+                mean, sd, med, lo, hi = _sample_summary(x, prob, moments=False)
+                note = _HEAVY_NOTE + f"; median and interval from {draws} exact i.i.d. draws"
+                zero = KLResult(0.0, 0.0, "analytic")
+                results.append(
+                    MethodResult(
+                        method,
+                        True,
+                        mean=mean,
+                        sd=sd,
+                        median=med,
+                        lower=lo,
+                        upper=hi,
+                        kl_q_truth=zero,
+                        kl_truth_q=zero,
+                        wall_time=wall,
+                        draws=x,
+                        note=note,
+                    )
+                )
+            elif truth is not None and m <= 2:
+                stats, truth_grid = _grid_summary(truth, lap, prob)
+                wall = time.perf_counter() - t0
+                zero = KLResult(0.0, 0.0, "analytic")
+                results.append(
+                    MethodResult(
+                        method,
+                        True,
+                        mean=stats[:, 0],
+                        sd=stats[:, 1],
+                        median=stats[:, 2],
+                        lower=stats[:, 3],
+                        upper=stats[:, 4],
+                        kl_q_truth=zero,
+                        kl_truth_q=zero,
+                        wall_time=wall,
+                        note="the quadrature-normalised density on a "
+                        f"{_GRID[m][1]}^{m} grid (+-{_GRID[m][0]:g} Laplace sd)",
+                    )
+                )
+            else:
+                results.append(
+                    MethodResult(
+                        method,
+                        False,
+                        f"no exact sampler for {type(posterior).__name__} and the density "
+                        f"is summarised by quadrature for m <= 2 only (m = {m}); use 'mcmc'",
+                    )
+                )
+    if truth_grid is None and truth is not None and m <= 2:
+        truth_grid = truth.grid(201) if not isinstance(truth, _KernelTruth) else _plot_grid(truth)
+    return Comparison(
+        posterior,
+        results,
+        truth=truth,
+        truth_reason=truth_reason,
+        prob=prob,
+        names=names,
+        truth_grid=truth_grid,
+    )
+
+
+def _plot_grid(truth: _KernelTruth, n: int = 201, width: float = 8.0):
+    lap = truth.posterior.laplace()
+    axes_ = [
+        np.linspace(c - width * s, c + width * s, n) for c, s in zip(lap.mean, lap.std, strict=True)
+    ]
+    mesh = np.stack(np.meshgrid(*axes_, indexing="ij"), axis=-1)
+    return axes_, np.exp(truth.logpdf(mesh))
+
+
+def _as_methods(methods: Any) -> tuple[str, ...]:
+    if isinstance(methods, str):
+        methods = (methods,)
+    try:
+        out = tuple(methods)
+    except TypeError:
+        raise TypeError(
+            f"`methods` must be a sequence of method names; got {type(methods).__name__}"
+        ) from None
+    if not out:
+        raise ValueError(f"`methods` must name at least one of {METHODS}")
+    for name in out:
+        if not isinstance(name, str):
+            raise TypeError(f"`methods` must contain strings; got {name!r}")
+        if name not in METHODS:
+            raise ValueError(f"`methods` entries must be among {METHODS}; got {name!r}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"`methods` must not repeat a method; got {out}")
+    return out
+
+
+def _as_names(names: Any, m: int) -> tuple[str, ...]:
+    if names is None:
+        return tuple(f"theta{j}" for j in range(m))
+    if isinstance(names, str):
+        names = (names,)
+    out = tuple(names)
+    if len(out) != m or not all(isinstance(n, str) and n for n in out):
+        raise ValueError(f"`names` must be {m} non-empty strings; got {out!r}")
+    if len(set(out)) != m:
+        raise ValueError(f"`names` must be distinct; got {out!r}")
+    return out
