@@ -1,0 +1,162 @@
+"""Cost of :func:`bingham_bayes.approx.compare.compare`, per method, and ESS/s of its MCMC.
+
+Posteriors (thesis Fig. 6.1 set-up: x ~ N(0, I), noise variance 0.5 on every column,
+theta = 1.8 or [1.8, -0.7], N = 500):
+
+- ``btls``: :class:`BTLSPosterior` (uniform Bingham prior; exact sampler);
+- ``normal``: :class:`NormalPriorTLSPosterior` with prior N(5, 100 I) (Tab. 6.1).
+
+Measured for m = 1 and m = 2, each the median over ``--repeats`` runs (one warm-up run
+first so imports and caches are not counted):
+
+- the ``wall_time`` compare reports for each method (fit, sampling or quadrature; the KL
+  computation is not included) and the total wall time of the call;
+- for the ``mcmc`` method on the normal-prior posterior, with the independence kernel
+  (Student-t df = 4 on the Laplace fit, as compare uses) and the adaptive random walk:
+  smallest bulk ESS over the parameters, ESS per second of MCMC wall time.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_compare.py [--repeats 3] [--quick]
+
+Writes ``benchmarks/results/bench_compare.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bingham_bayes.approx.compare import compare  # noqa: E402
+from bingham_bayes.distributions.btls import BTLSPosterior, NormalPriorTLSPosterior  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results" / "bench_compare.json"
+THETA = {1: [1.8], 2: [1.8, -0.7]}
+
+
+def posterior(kind: str, m: int, N: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    theta = np.array(THETA[m])
+    X = rng.standard_normal((N, m))
+    D = np.column_stack([X, X @ theta]) + np.sqrt(0.5) * rng.standard_normal((N, m + 1))
+    if kind == "btls":
+        return BTLSPosterior.from_data(D, 0.5)
+    return NormalPriorTLSPosterior.from_data(D, 0.5, np.full(m, 5.0), 100.0 * np.eye(m))
+
+
+def bench_methods(kind, m, N, *, draws, repeats):
+    post = posterior(kind, m, N)
+    compare(post, rng=0, draws=draws, progress=False)  # warm-up
+    per_method: dict[str, list[float]] = {}
+    totals = []
+    avail = {}
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        table = compare(post, rng=r + 1, draws=draws, progress=False)
+        totals.append(time.perf_counter() - t0)
+        for res in table:
+            avail[res.method] = res.available or res.reason
+            if res.available:
+                per_method.setdefault(res.method, []).append(res.wall_time)
+    return {
+        "posterior": kind,
+        "m": m,
+        "N": N,
+        "draws": draws,
+        "total_s_median": statistics.median(totals),
+        "method_s_median": {k: statistics.median(v) for k, v in per_method.items()},
+        "unavailable": {k: v for k, v in avail.items() if v is not True},
+    }
+
+
+def bench_mcmc(m, N, *, kernel, draws, repeats):
+    post = posterior("normal", m, N)
+    compare(post, methods=("mcmc",), rng=0, draws=draws, kernel=kernel, progress=False)
+    rows = []
+    for r in range(repeats):
+        res = compare(
+            post, methods=("mcmc",), rng=r + 1, draws=draws, kernel=kernel, progress=False
+        )["mcmc"]
+        rows.append(
+            (
+                res.wall_time,
+                res.diagnostics["ess_bulk"],
+                res.diagnostics["rhat"],
+                res.diagnostics["acceptance"],
+            )
+        )
+    wall = statistics.median(r[0] for r in rows)
+    ess = statistics.median(r[1] for r in rows)
+    return {
+        "posterior": "normal",
+        "m": m,
+        "N": N,
+        "kernel": kernel,
+        "draws": draws,
+        "chains": 4,
+        "warmup": 500,
+        "wall_s_median": wall,
+        "ess_bulk_min_median": ess,
+        "ess_per_s": ess / wall,
+        "rhat_max": max(r[2] for r in rows),
+        "acceptance_median": statistics.median(r[3] for r in rows),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="fewer draws, one repeat")
+    args = ap.parse_args(argv)
+    repeats = 1 if args.quick else args.repeats
+    draws = 1000 if args.quick else 4000
+    N = 500
+    warnings.simplefilter("ignore", FutureWarning)
+    methods = [
+        bench_methods(kind, m, N, draws=draws, repeats=repeats)
+        for m in (1, 2)
+        for kind in ("btls", "normal")
+    ]
+    mcmc = [
+        bench_mcmc(m, N, kernel=k, draws=draws, repeats=repeats)
+        for m in (1, 2)
+        for k in ("independence", "rwm")
+    ]
+    out = {
+        "benchmark": "bench_compare",
+        "settings": {"N": N, "draws": draws, "repeats": repeats, "quick": args.quick},
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.machine(),
+            "numpy": np.__version__,
+        },
+        "methods": methods,
+        "mcmc": mcmc,
+    }
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(out, indent=2) + "\n")
+    for r in methods:
+        cells = ", ".join(f"{k} {v:.3g}s" for k, v in r["method_s_median"].items())
+        print(f"{r['posterior']:7s} m={r['m']}: total {r['total_s_median']:.3g}s; {cells}")
+    for r in mcmc:
+        print(
+            f"mcmc {r['kernel']:12s} m={r['m']}: ESS {r['ess_bulk_min_median']:.0f} in "
+            f"{r['wall_s_median']:.3g}s = {r['ess_per_s']:.0f}/s, acc {r['acceptance_median']:.2f}"
+        )
+    print(f"wrote {RESULTS}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
