@@ -229,11 +229,8 @@ def synthesize(
     """
     sig, T_s, pole_pitch = _as_signals(data, T_s, pole_pitch)
     ent = _entries(form, T_s, pole_pitch)
-    prev, curr = sig[:-1].T.copy(), sig[1:].T.copy()
-    cols = list(prev) + list(curr) + [np.ones(prev.shape[1])]  # r = [s(k-1); s(k); 1]
-    d = np.empty((prev.shape[1], ent.c.size))
-    for j in range(ent.c.size):
-        d[:, j] = ent.c[j] * _sparse_dot(cols, ent.P[j]) * _sparse_dot(cols, ent.Q[j])
+    alpha, beta = _forms(sig, ent)
+    d = ent.c * alpha * beta
     return d[:, :_N1], d[:, _N1:]
 
 
@@ -517,15 +514,23 @@ def synthesized_covariance(
         s1 = s0.copy()
         s1[4] = op["dl_0"]
         sig = np.stack([s0, s1])
-    m = row_moments(S, sig, T_s=T_s, pole_pitch=pole_pitch, form=form)
-    cov = m.cov.mean(axis=0)
-    lag = m.lag_cov.mean(axis=0) if m.lag_cov.shape[0] else _lag_at(S, sig, T_s, pole_pitch, form)
+    ent = _entries(form, T_s, pole_pitch)
+    cc = np.outer(ent.c, ent.c)
+    Srho = _rho_cov(S)
+    C = np.zeros((10, 10))
+    C[5:, :5] = S  # Cov(eps_k, eps_{k+1})
+    alpha, beta = _forms(sig, ent)
+    # mean over rows of c c' (g' Sigma g + Q): only the row means of alpha alpha',
+    # alpha beta', ... enter (g_j = alpha_j b_j + beta_j a_j); no per-row tensors
+    cov = cc * (_mean_gCg(ent, alpha, beta, alpha, beta, Srho) + _isserlis(ent, Srho))
+    if alpha.shape[0] >= 2:
+        lag = cc * (
+            _mean_gCg(ent, alpha[:-1], beta[:-1], alpha[1:], beta[1:], C) + _isserlis(ent, C)
+        )
+    else:
+        lag = _lag_at(S, sig, T_s, pole_pitch, form)
     if how == "average" and signals == "measured":
-        ent = _entries(form, T_s, pole_pitch)
-        cc = np.outer(ent.c, ent.c)
-        cov = cov - 2.0 * cc * _isserlis(ent, _rho_cov(S))
-        C = np.zeros((10, 10))
-        C[5:, :5] = S
+        cov = cov - 2.0 * cc * _isserlis(ent, Srho)
         # the same plug-in bias of the lag term, with the cross-covariance C
         lag = lag - 2.0 * cc * _isserlis(ent, C)
     cov = 0.5 * (cov + cov.T)
@@ -534,8 +539,46 @@ def synthesized_covariance(
         Sigma_2=cov[_N1:, _N1:],
         cross=cov[:_N1, _N1:],
         lag=lag,
-        bias=m.bias,
+        bias=_bias(ent, Srho),
     )
+
+
+def _forms(sig: np.ndarray, ent: _Entries) -> tuple[np.ndarray, np.ndarray]:
+    """``alpha = r P'`` and ``beta = r Q'`` per row, each ``(N-1, 9)``."""
+    prev, curr = sig[:-1].T.copy(), sig[1:].T.copy()
+    cols = list(prev) + list(curr) + [np.ones(prev.shape[1])]  # r = [s(k-1); s(k); 1]
+    alpha = np.stack([_sparse_dot(cols, row) for row in ent.P], axis=1)
+    beta = np.stack([_sparse_dot(cols, row) for row in ent.Q], axis=1)
+    return alpha, beta
+
+
+def _gram(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``mean_k x_k y_k'`` by column dot products (no multi-threaded BLAS call)."""
+    xt, yt = x.T.copy(), y.T.copy()
+    return np.array([[np.dot(a, b) for b in yt] for a in xt]) / x.shape[0]
+
+
+def _mean_gCg(
+    ent: _Entries,
+    alpha0: np.ndarray,
+    beta0: np.ndarray,
+    alpha1: np.ndarray,
+    beta1: np.ndarray,
+    C: np.ndarray,
+) -> np.ndarray:
+    """``mean_k g(k) C g(k')'`` with ``g_j = alpha_j b_j + beta_j a_j``."""
+    A, B = ent.P[:, :10], ent.Q[:, :10]
+    return (
+        _gram(alpha0, alpha1) * (B @ C @ B.T)
+        + _gram(alpha0, beta1) * (B @ C @ A.T)
+        + _gram(beta0, alpha1) * (A @ C @ B.T)
+        + _gram(beta0, beta1) * (A @ C @ A.T)
+    )
+
+
+def _bias(ent: _Entries, Srho: np.ndarray) -> np.ndarray:
+    """Noise-induced mean ``c_j a_j' Sigma_rho b_j``."""
+    return ent.c * np.einsum("ji,ik,jk->j", ent.P[:, :10], Srho, ent.Q[:, :10])
 
 
 def _lag_at(S: np.ndarray, sig: np.ndarray, T_s: float, pole_pitch: float, form: str) -> np.ndarray:

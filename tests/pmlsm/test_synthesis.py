@@ -255,8 +255,9 @@ def test_average_covariance_is_the_mean_of_row_covariances(table_7_1_run):
     S = rec.noise_cov
     cov = synthesized_covariance(S, rec, form="midpoint")
     m = row_moments(S, rec, form="midpoint")
-    np.testing.assert_allclose(cov.joint, m.cov.mean(axis=0), rtol=1e-12)
-    np.testing.assert_allclose(cov.lag, m.lag_cov.mean(axis=0), rtol=1e-12)
+    # the fast path (row means of the forms only) equals the mean of the per-row tensors
+    for fast, slow in ((cov.joint, m.cov.mean(axis=0)), (cov.lag, m.lag_cov.mean(axis=0))):
+        np.testing.assert_allclose(fast, slow, rtol=1e-10, atol=1e-13 * np.max(np.abs(slow)))
     # positive semi-definite, and each row covariance is too
     assert np.linalg.eigvalsh(cov.joint)[0] > -1e-9 * np.max(np.abs(cov.joint))
     assert np.min(np.linalg.eigvalsh(m.cov)[:, 0] / np.max(np.abs(m.cov), axis=(1, 2))) > -1e-9
