@@ -1,0 +1,1 @@
+"""Reproductions of the thesis figures and tables; run ``python -m papers.thesis``."""
