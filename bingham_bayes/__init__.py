@@ -9,12 +9,14 @@ from . import tls
 from ._version import __version__
 from .approx.ground_truth import GroundTruth, KLResult, ground_truth, kl
 from .approx.vb1d import VBConvergenceWarning
-from .distributions.bgtls import BGTLSPosterior, conjugate_prior
+from .distributions.bgtls import BGTLSPosterior, conjugate_prior, simulate_eiv
 from .distributions.bingham import Bingham, BinghamFitWarning
 from .distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
 from .distributions.normal import Normal, fuse
 from .special import faddeeva
-from .tls import NonUniqueSolutionWarning, NoSolutionError, gtls, ls
+
+# the function ``tls.tls`` is not re-exported: ``bingham_bayes.tls`` stays the module
+from .tls import NonUniqueSolutionWarning, NoSolutionError, corrected_data, gtls, ls, nearest_pd
 
 # ``bingham_bayes.faddeeva`` is the public name of ``bingham_bayes.special.faddeeva``.
 _sys.modules[__name__ + ".faddeeva"] = faddeeva
@@ -27,6 +29,7 @@ __all__ = [
     "fuse",
     "BGTLSPosterior",
     "conjugate_prior",
+    "simulate_eiv",
     "BTLSPosterior",
     "NormalPriorTLSPosterior",
     "VBConvergenceWarning",
@@ -38,6 +41,8 @@ __all__ = [
     "tls",
     "ls",
     "gtls",
+    "corrected_data",
+    "nearest_pd",
     "NoSolutionError",
     "NonUniqueSolutionWarning",
 ]

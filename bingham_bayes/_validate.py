@@ -131,7 +131,12 @@ def as_symmetric_matrix(a: ArrayLike, name: str, *, min_dim: int = 1) -> np.ndar
 def as_psd_matrix(
     a: ArrayLike, name: str, *, strict: bool = False, rtol: float = 1e-10
 ) -> np.ndarray:
-    """Return a symmetric positive (semi-)definite matrix, or raise.
+    r"""Return a symmetric positive (semi-)definite matrix, or raise.
+
+    The test is invariant to the units of the coordinates: it is applied to the
+    diagonally scaled matrix :math:`C = D^{-1/2} A D^{-1/2}`, :math:`D = \mathrm{diag}(A)`
+    (a correlation matrix when ``A`` is a covariance), so ``diag(1e-14, 1e2)`` is positive
+    definite and ``diag(-1e-12, 1)`` is not semi-definite.
 
     Parameters
     ----------
@@ -142,7 +147,8 @@ def as_psd_matrix(
     strict : bool, optional
         Require positive definiteness instead of semi-definiteness.
     rtol : float, optional
-        Eigenvalues down to ``-rtol * max|eig|`` count as zero.
+        Eigenvalues of ``C`` down to ``-rtol`` count as zero (``> rtol`` is required
+        with ``strict``). Negative diagonal entries are never accepted.
 
     Returns
     -------
@@ -152,17 +158,32 @@ def as_psd_matrix(
     Raises
     ------
     ValueError
-        If ``a`` is not symmetric or has an eigenvalue below the tolerance.
+        If ``a`` is not symmetric or not positive (semi-)definite.
     """
     arr = as_symmetric_matrix(a, name)
-    eig = np.linalg.eigvalsh(arr)
-    tol = rtol * max(float(np.max(np.abs(eig))), np.finfo(float).tiny)
-    if strict and eig[0] <= tol:
-        raise ValueError(f"`{name}` must be positive definite; smallest eigenvalue is {eig[0]:.3g}")
-    if eig[0] < -tol:
-        raise ValueError(
-            f"`{name}` must be positive semi-definite; smallest eigenvalue is {eig[0]:.3g}"
-        )
+    what = "positive definite" if strict else "positive semi-definite"
+    diag = np.diag(arr).copy()
+    dscale = float(np.max(np.abs(diag))) if diag.size else 0.0
+
+    def fail(detail: str):
+        eig = np.linalg.eigvalsh(arr)
+        raise ValueError(f"`{name}` must be {what}; smallest eigenvalue is {eig[0]:.3g}{detail}")
+
+    if diag.size and (np.min(diag) < 0 or (strict and np.min(diag) <= 0)):
+        fail(f" (diagonal entry {np.min(diag):.3g})")
+    pos = diag > 0
+    if not np.all(pos):
+        # a zero variance forces its row and column to vanish
+        off = np.abs(arr[~pos][:, pos]) if np.any(pos) else np.zeros(0)
+        tol = rtol * np.sqrt(dscale * diag[pos])[None, :] if np.any(pos) else 0.0
+        if off.size and np.any(off > tol):
+            fail(" (a zero diagonal entry with a non-zero off-diagonal one)")
+    if np.any(pos):
+        sc = 1.0 / np.sqrt(diag[pos])
+        C = arr[np.ix_(pos, pos)] * sc[:, None] * sc[None, :]
+        emin = float(np.linalg.eigvalsh(0.5 * (C + C.T))[0])
+        if emin < -rtol or (strict and emin <= rtol):
+            fail(f" (smallest eigenvalue of the diagonally scaled matrix {emin:.3g})")
     return arr
 
 

@@ -84,9 +84,8 @@ def _as_sigma(Sigma: ArrayLike, n: int, *, name: str = "Sigma") -> np.ndarray:
 def _check_psd_unit_free(S: np.ndarray, name: str) -> None:
     """Raise unless every ``S[i]`` is PSD after equilibration (units-independent test).
 
-    ``_validate.as_psd_matrix`` measures eigenvalues against the largest one, so a
-    variance of ``-1e-12`` next to one of ``1`` passes it although, in that column's
-    own units, the matrix is far from semi-definite.
+    The same test as ``_validate.as_psd_matrix`` (which now equilibrates too), for a
+    stack of per-row covariances at once.
     """
     d = np.diagonal(S, axis1=1, axis2=2)
     bad = np.argwhere(d < 0)

@@ -153,9 +153,9 @@ def test_gtls_independent_of_units():
     np.testing.assert_allclose(T.gtls(D2, np.diag([1e-28, 1.0])), ref2, rtol=1e-9)
     np.testing.assert_allclose(T.gtls(D2, np.diag([1e-28, 1.0]), method="gleser"), ref2, rtol=1e-8)
     # and a negative variance is rejected whatever its size relative to the others
-    with pytest.raises(ValueError, match="diagonal entry 0"):
+    with pytest.raises(ValueError, match="diagonal entry"):
         T.gtls(D, np.diag([-1e-12, 1.0]))
-    with pytest.raises(ValueError, match="diagonal scaled to 1"):
+    with pytest.raises(ValueError, match="diagonal(ly)? scaled"):
         T.gtls(D, np.array([[1e-12, 2e-6], [2e-6, 1.0]]))
 
 
