@@ -59,6 +59,8 @@ __all__ = [
     "PMSMParams",
     "Truth",
     "MeasurementRecord",
+    "as_noise_cov",
+    "params_from_dict",
     "state_derivative",
     "simulate",
     "prgs",

@@ -16,6 +16,7 @@ from bingham_bayes.pmlsm import (
     TABLE_7_1_T_S,
     MeasurementRecord,
     PMLSMParams,
+    PMSMParams,
     operating_point,
     prgs,
     row_moments,
@@ -109,6 +110,17 @@ def test_position_unit_cancels(scale, form):
     ca = synthesized_covariance(S, s, T_s=T_S, pole_pitch=TAU, form=form).joint
     cb = synthesized_covariance(S2, s2, T_s=T_S, pole_pitch=TAU * scale, form=form).joint
     np.testing.assert_allclose(cb, ca, rtol=1e-9, atol=1e-9 * np.max(np.abs(ca)))
+
+
+def test_noise_free_recovery_rotary_motor():
+    # the same D1, D2 serve a PMSM: position theta_m [rad], pole pitch pi / p_p
+    p = PMSMParams(L_d=2e-3, L_q=3e-3, R=0.5, Psi_PM=0.05, J=2e-4, p_p=4, B=1e-3)
+    rec = simulate(p, prgs(6001, T_s=1e-4, T_u=10e-3, rng=1), T_s=1e-4, noise_cov=None)
+    D1, D2 = synthesize(rec.truth.signals(), T_s=rec.T_s, pole_pitch=rec.pole_pitch)
+    t1 = np.linalg.lstsq(D1[:, :3], D1[:, 3], rcond=None)[0]
+    t2 = np.linalg.lstsq(D2[:, :4], D2[:, 4], rcond=None)[0]
+    np.testing.assert_allclose(t1, p.theta[:3], rtol=1e-3)
+    np.testing.assert_allclose(t2, p.theta, rtol=1e-3)
 
 
 # ------------------------------------------------------------------ Monte Carlo checks
