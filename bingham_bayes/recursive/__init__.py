@@ -1,0 +1,45 @@
+r"""Recursive (streaming) estimators with forgetting, and exact trajectories.
+
+One class per thesis algorithm, all sharing the interface of
+:class:`~bingham_bayes.recursive._base.RecursiveEstimator` (``update``,
+``update_many``, ``estimate``, ``posterior``, ``state_dict``, ``from_state_dict``):
+
+======================  ================================================  ==========
+class                   what                                              thesis
+======================  ================================================  ==========
+:class:`RLS`            recursive least squares                           Alg. 1
+:class:`RTLS`           recursive TLS (inverse iteration)                 Alg. 3
+:class:`RGTLS`          recursive GTLS (generalized inverse iteration)    Alg. 4
+:class:`BRGTLS`         B-RGTLS: RGTLS + Laplace precision per step       Alg. 5
+:class:`IILRTLS`        B-TLS, Bingham prior: RTLS + Laplace              Alg. 7
+:class:`LRTLS`          B-TLS, normal prior: LM mode + Laplace            Alg. 8
+:class:`VBRTLS`         B-TLS, normal prior, m = 1: LM on the ELBO        Alg. 9
+======================  ================================================  ==========
+
+plus :func:`inverse_iteration` / :func:`rayleigh_quotient_iteration` (Alg. 2, eqs.
+2.30-2.31) and :func:`trajectory`, the exact MAP and Laplace covariance after every
+sample, vectorised.
+"""
+
+from ._base import RecursiveEstimator
+from .btls import IILRTLS, LRTLS, VBRTLS
+from .exact import Trajectory, trajectory
+from .iteration import IterationResult, inverse_iteration, rayleigh_quotient_iteration
+from .rls import RLS
+from .rtls import BRGTLS, RGTLS, RTLS
+
+__all__ = [
+    "RecursiveEstimator",
+    "RLS",
+    "RTLS",
+    "RGTLS",
+    "BRGTLS",
+    "IILRTLS",
+    "LRTLS",
+    "VBRTLS",
+    "IterationResult",
+    "inverse_iteration",
+    "rayleigh_quotient_iteration",
+    "Trajectory",
+    "trajectory",
+]

@@ -1,0 +1,470 @@
+r"""The streaming interface shared by the recursive estimators, and the information recursion.
+
+Every estimator in :mod:`bingham_bayes.recursive` is a :class:`RecursiveEstimator`:
+
+- constructed with keyword-only options (prior, forgetting factor
+  :math:`\lambda \in (0, 1]`, damping settings where relevant);
+- :meth:`~RecursiveEstimator.update` absorbs one sample :math:`d = [x; y]` (length
+  ``m + 1``, output last), :meth:`~RecursiveEstimator.update_many` a block of rows;
+- :attr:`~RecursiveEstimator.estimate` is the current :math:`\hat\theta` (shape ``(m,)``)
+  and :attr:`~RecursiveEstimator.posterior` a
+  :class:`~bingham_bayes.distributions.normal.Normal` where the algorithm gives one;
+- :meth:`~RecursiveEstimator.state_dict` returns plain numpy arrays, floats, ints,
+  bools and strings (including the algorithm's name and ``m``), and
+  :meth:`~RecursiveEstimator.from_state_dict` restores it exactly: continuing after a
+  restore gives bit-identical results to never stopping.
+
+Bad input never changes the state: a sample of the wrong length or with a non-finite
+entry raises ``ValueError`` before anything is touched, and a block is absorbed
+atomically (all rows or none).
+
+The information recursion
+-------------------------
+The P-based algorithms (thesis Algorithms 1, 3, 4, 5, 7) carry the information matrix
+:math:`R_k` and its inverse :math:`P_k = R_k^{-1}` (which the thesis calls the
+"precision matrix"; it is the inverse of the information, a covariance up to the
+noise scale). With forgetting :math:`\lambda` and sample weight :math:`w`:
+
+.. math::
+
+    R_k = \lambda R_{k-1} + w\, d_k d_k^T + (1 - \lambda) R_p \quad
+    \text{(prior kept, the default)}, \qquad
+    R_k = \lambda R_{k-1} + w\, d_k d_k^T \quad \text{(prior forgotten)},
+
+with :math:`R_0 = R_p` the prior information (:math:`P_0^{-1}`). So
+:math:`R_k = c_k R_p + w\sum_{i \le k} \lambda^{k-i} d_i d_i^T` with :math:`c_k = 1`
+(kept) or :math:`\lambda^k` (forgotten, as in the thesis).
+
+*Numerical hygiene.* :math:`R` is updated exactly (a sum of positive semi-definite terms
+with positive weights is exactly symmetric and stays positive definite); :math:`P` by the
+thesis's Sherman-Morrison step :math:`P \leftarrow (P - w P d\, d^T P / (\lambda + w
+d^T P d)) / \lambda`, symmetrised after each step. If that step loses positive
+definiteness (a non-positive denominator or diagonal entry, or non-finite values),
+:math:`P` is recomputed as :math:`R^{-1}` by Cholesky (counted in
+``state_dict()["n_resync"]``). Keeping the prior (the default) bounds the information
+from below, :math:`R_k \succeq R_p`, so :math:`P_k \preceq R_p^{-1}` stays bounded for
+:math:`\lambda < 1` even when the excitation stops; the price is an :math:`O(n^3)`
+Cholesky inverse per sample instead of the :math:`O(n^2)` Sherman-Morrison step (which
+cannot absorb the full-rank term :math:`(1-\lambda) R_p`). With ``forget_prior=True``
+(the thesis's recursion) and no excitation, :math:`P_k` grows like :math:`\lambda^{-k}`
+(the classical covariance wind-up); an overflow raises ``FloatingPointError`` and leaves
+the state unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import _linalg, _validate
+from ..distributions.normal import Normal
+
+__all__ = ["RecursiveEstimator", "STATE_FORMAT"]
+
+#: Version of the ``state_dict`` layout.
+STATE_FORMAT = 1
+
+
+class RecursiveEstimator:
+    r"""Base class of the streaming estimators (see the module notes).
+
+    Subclasses set :attr:`algorithm`, declare their state in ``_fields`` (name -> kind,
+    one of ``"m"``, ``"mm"``, ``"n"``, ``"nn"``, ``"p"``, ``"pp"`` for arrays of shape
+    ``(m,)``, ``(m, m)``, ``(m+1,)``, ``(m+1, m+1)`` and ``(p,)``, ``(p, p)`` with
+    ``p`` the size of the information matrix, or ``"float"``, ``"int"``, ``"bool"``,
+    ``"str"``) and implement ``_step(d)`` (one validated sample), which must compute
+    into locals and commit only at its end.
+    """
+
+    #: Name of the algorithm, stored in the state dictionary.
+    algorithm: ClassVar[str] = ""
+    _fields: ClassVar[dict[str, str]] = {}
+    _m: int
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def dim(self) -> int:
+        """Number of parameters ``m``."""
+        return self._m
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples absorbed."""
+        return int(self._n)
+
+    @property
+    def forgetting(self) -> float:
+        r"""Forgetting factor :math:`\lambda \in (0, 1]`."""
+        return float(self._forgetting)
+
+    @property
+    def estimate(self) -> np.ndarray:
+        r"""Current parameter estimate :math:`\hat\theta`, shape ``(m,)`` (a copy)."""
+        return self._theta.copy()
+
+    @property
+    def posterior(self) -> Normal | None:
+        """Normal approximation of the posterior, or ``None`` where the algorithm gives none."""
+        return None
+
+    def update(self, d: ArrayLike) -> RecursiveEstimator:
+        """Absorb one sample.
+
+        Parameters
+        ----------
+        d : array_like, shape (m + 1,)
+            One data row :math:`[x; y]`, output last.
+
+        Returns
+        -------
+        RecursiveEstimator
+            ``self`` (updated in place), for chaining.
+
+        Raises
+        ------
+        ValueError
+            If ``d`` has the wrong length or a non-finite entry; the state is unchanged.
+        FloatingPointError
+            If the update would produce non-finite state (e.g. covariance wind-up with a
+            forgotten prior); the state is unchanged.
+        """
+        d = _validate.as_finite_array(d, "d")
+        if d.shape != (self._m + 1,):
+            raise ValueError(f"`d` must have shape ({self._m + 1},); got {d.shape}")
+        self._step(d)
+        return self
+
+    def update_many(self, D: ArrayLike) -> RecursiveEstimator:
+        """Absorb a block of samples in order, atomically.
+
+        Parameters
+        ----------
+        D : array_like, shape (M, m + 1)
+            Data rows, output last.
+
+        Returns
+        -------
+        RecursiveEstimator
+            ``self``, after ``M`` calls of :meth:`update`'s step (bit-identical to them).
+
+        Raises
+        ------
+        ValueError
+            If ``D`` has the wrong shape or a non-finite entry; nothing is absorbed.
+        FloatingPointError
+            If a step fails numerically; the state is rolled back to before the call.
+        """
+        D = _validate.as_finite_array(D, "D")
+        if D.ndim != 2 or D.shape[1] != self._m + 1:
+            raise ValueError(f"`D` must have shape (M, {self._m + 1}); got {D.shape}")
+        snapshot = self.state_dict()
+        try:
+            for row in D:
+                self._step(row)
+        except BaseException:
+            self._load(snapshot)
+            raise
+        return self
+
+    def _step(self, d: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ state
+    def _p(self) -> int:
+        return self._m + 1
+
+    def _shape(self, kind: str) -> tuple[int, ...]:
+        m, p = self._m, self._p()
+        return {
+            "m": (m,),
+            "mm": (m, m),
+            "n": (m + 1,),
+            "nn": (m + 1, m + 1),
+            "p": (p,),
+            "pp": (p, p),
+        }[kind]
+
+    def state_dict(self) -> dict[str, Any]:
+        """Complete state as plain numpy arrays and Python scalars.
+
+        Returns
+        -------
+        dict
+            ``"algorithm"`` (str), ``"format"`` (int), ``"dim"`` (int ``m``) and one
+            entry per state variable (arrays are copies).
+        """
+        out: dict[str, Any] = {"algorithm": self.algorithm, "format": STATE_FORMAT, "dim": self._m}
+        for name, kind in self._fields.items():
+            val = getattr(self, "_" + name)
+            if kind == "float":
+                out[name] = float(val)
+            elif kind == "int":
+                out[name] = int(val)
+            elif kind == "bool":
+                out[name] = bool(val)
+            elif kind == "str":
+                out[name] = str(val)
+            else:
+                out[name] = np.array(val, dtype=np.float64, copy=True)
+        return out
+
+    @classmethod
+    def from_state_dict(cls, state: Mapping[str, Any]) -> RecursiveEstimator:
+        """Restore an estimator from :meth:`state_dict`.
+
+        Parameters
+        ----------
+        state : mapping
+            A state dictionary of this algorithm.
+
+        Returns
+        -------
+        RecursiveEstimator
+            An estimator whose further updates are bit-identical to the original's.
+
+        Raises
+        ------
+        ValueError
+            If the state belongs to another algorithm, has another format, misses or
+            adds entries, or has arrays whose shapes do not match its ``dim``.
+        """
+        if not isinstance(state, Mapping):
+            raise ValueError(f"`state` must be a mapping; got {type(state).__name__}")
+        alg = state.get("algorithm")
+        alg = None if alg is None else str(np.asarray(alg))  # also a 0-d array from np.load
+        if alg != cls.algorithm:
+            raise ValueError(
+                f"`state` is a state of {alg!r}, not of {cls.algorithm!r}; restore it with "
+                "that algorithm's class"
+            )
+        fmt = state.get("format")
+        if fmt is None or np.asarray(fmt).shape != () or int(np.asarray(fmt)) != STATE_FORMAT:
+            raise ValueError(f"`state` has format {fmt!r}; expected {STATE_FORMAT}")
+        self = cls.__new__(cls)
+        self._load(state)
+        return self
+
+    def _load(self, state: Mapping[str, Any]) -> None:
+        expected = set(self._fields) | {"algorithm", "format", "dim"}
+        got = set(state)
+        if got != expected:
+            missing, extra = sorted(expected - got), sorted(got - expected)
+            raise ValueError(f"`state` entries do not match: missing {missing}, unexpected {extra}")
+        m = np.asarray(state["dim"])
+        if m.shape != () or not np.issubdtype(m.dtype, np.integer) or int(m) < 1:
+            raise ValueError(f"`state['dim']` must be a positive int; got {state['dim']!r}")
+        values = {}
+        self._m = int(m)
+        for name, kind in self._fields.items():
+            val = state[name]
+            if kind == "float":
+                values[name] = float(val)
+            elif kind == "int":
+                values[name] = int(val)
+            elif kind == "bool":
+                values[name] = bool(val)
+            elif kind == "str":
+                values[name] = str(np.asarray(val))
+            else:
+                arr = np.array(val, dtype=np.float64, copy=True)
+                if kind in ("p", "pp"):  # size may depend on restored scalars: check below
+                    values[name] = arr
+                    continue
+                if arr.shape != self._shape(kind):
+                    raise ValueError(
+                        f"`state[{name!r}]` must have shape {self._shape(kind)} for dim "
+                        f"{self._m}; got {arr.shape}"
+                    )
+                values[name] = arr
+        for name, val in values.items():
+            setattr(self, "_" + name, val)
+        for name, kind in self._fields.items():
+            if kind in ("p", "pp") and values[name].shape != self._shape(kind):
+                raise ValueError(
+                    f"`state[{name!r}]` must have shape {self._shape(kind)} for dim "
+                    f"{self._m}; got {values[name].shape}"
+                )
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(m={self._m}, n_samples={self.n_samples}, "
+            f"forgetting={self.forgetting:g}, estimate={np.array2string(self._theta)})"
+        )
+
+
+# ---------------------------------------------------------------------- helpers
+def as_prior_information(P0: ArrayLike | float, p: int, name: str = "P0") -> np.ndarray:
+    """Return the prior information ``P0^-1`` for ``P0 = c I`` (a scalar) or a matrix.
+
+    Parameters
+    ----------
+    P0 : float or array_like, shape (p, p)
+        Initial inverse information ``P_0`` (the thesis's ``c I`` with a large ``c``),
+        symmetric positive definite.
+    p : int
+        Size.
+    name : str, optional
+        Argument name for messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        ``P0^-1``.
+
+    Raises
+    ------
+    ValueError
+        If ``P0`` is not a positive scalar or a symmetric positive-definite ``(p, p)``
+        matrix.
+    """
+    arr = _validate.as_finite_array(P0, name)
+    if arr.ndim == 0:
+        if not arr > 0:
+            raise ValueError(f"`{name}` must be positive; got {float(arr)!r}")
+        return np.eye(p) / float(arr)
+    if arr.shape != (p, p):
+        raise ValueError(f"`{name}` must be a scalar or have shape ({p}, {p}); got {arr.shape}")
+    arr = _validate.as_psd_matrix(arr, name, strict=True)
+    return _linalg.cholesky_inverse(arr)
+
+
+def as_bool(x: object, name: str) -> bool:
+    """Return ``x`` if it is a bool, else raise ``TypeError``."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise TypeError(f"`{name}` must be a bool; got {type(x).__name__}")
+    return bool(x)
+
+
+def information_step(
+    R: np.ndarray,
+    P: np.ndarray,
+    Rp: np.ndarray,
+    d: np.ndarray,
+    w: float,
+    lam: float,
+    forget_prior: bool,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    r"""One step of the information recursion (module notes); nothing is modified.
+
+    Parameters
+    ----------
+    R, P : numpy.ndarray, shape (p, p)
+        Information and its inverse.
+    Rp : numpy.ndarray, shape (p, p)
+        Prior information (kept unless ``forget_prior``).
+    d : numpy.ndarray, shape (p,)
+        Regressor / data row.
+    w : float
+        Weight of :math:`d d^T` (1, or :math:`1/(2 s^2)` for B-TLS).
+    lam : float
+        Forgetting factor.
+    forget_prior : bool
+        Forget the prior with the data (the thesis's recursion).
+
+    Returns
+    -------
+    R_new, P_new : numpy.ndarray
+        Updated matrices.
+    resynced : bool
+        Whether ``P_new`` was recomputed from ``R_new`` (loss of definiteness).
+
+    Raises
+    ------
+    FloatingPointError
+        If the new state is not finite or ``R_new`` is not positive definite.
+    """
+    dd = np.outer(d, d)
+    if lam == 1.0 or forget_prior:
+        R_new = lam * R + w * dd
+        Pd = P @ d
+        den = lam + w * float(d @ Pd)
+        P_new = (P - (w / den) * np.outer(Pd, Pd)) / lam
+        P_new = 0.5 * (P_new + P_new.T)
+        ok = den > 0.0 and bool(np.all(np.diagonal(P_new) > 0.0)) and np.isfinite(P_new).all()
+        resynced = not ok
+    else:
+        R_new = lam * R + w * dd + (1.0 - lam) * Rp
+        resynced = True
+    if not np.isfinite(R_new).all():
+        raise FloatingPointError("the information matrix overflowed; the state is unchanged")
+    if resynced:
+        try:
+            P_new = _linalg.cholesky_inverse(R_new)
+        except np.linalg.LinAlgError:
+            raise FloatingPointError(
+                "the information matrix lost positive definiteness (no excitation with a "
+                "forgotten prior?); the state is unchanged"
+            ) from None
+        if not np.isfinite(P_new).all():
+            raise FloatingPointError("P = R^-1 overflowed; the state is unchanged")
+    return R_new, P_new, resynced and (lam == 1.0 or forget_prior)
+
+
+def theta_from_direction(z: np.ndarray) -> np.ndarray:
+    r"""Return :math:`\theta = -z_{1:m} / z_{m+1}` (thesis Alg. 3-5, line "theta <- -z12/z22").
+
+    Raises
+    ------
+    FloatingPointError
+        If :math:`z_{m+1} = 0` or the result is not finite.
+    """
+    if z[-1] == 0.0:
+        raise FloatingPointError("the iterate has a zero last entry (no theta); state unchanged")
+    th = -z[:-1] / z[-1]
+    if not np.isfinite(th).all():
+        raise FloatingPointError("the new estimate is not finite; the state is unchanged")
+    return th
+
+
+def normal_or_raise(mean: np.ndarray, precision: np.ndarray, what: str) -> Normal:
+    """``Normal.from_precision`` with a message saying why a precision is unusable."""
+    try:
+        return Normal.from_precision(mean, precision)
+    except ValueError:
+        ev = np.linalg.eigvalsh(0.5 * (precision + precision.T))
+        raise ValueError(
+            f"the {what} precision at the current estimate is not positive definite "
+            f"(smallest eigenvalue {ev[0]:.3g}): the estimate is not yet near a mode"
+        ) from None
+
+
+def ratio_derivatives_1(
+    theta: np.ndarray, A: np.ndarray, S: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""Value, gradient, Hessian of :math:`t^T A t / t^T S t` at one ``theta`` (fast path).
+
+    The same formulas as :func:`bingham_bayes._linalg.ratio_derivatives` (corrected eq.
+    4.40c) without the batching machinery, for the per-sample hot loops; the two are
+    checked against each other and against torch autograd in ``tests/recursive``.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray, shape (m,)
+        Parameters; :math:`t = [\theta; -1]`.
+    A, S : numpy.ndarray, shape (m + 1, m + 1)
+        Symmetric numerator and denominator matrices (:math:`t^T S t > 0`).
+
+    Returns
+    -------
+    tuple
+        ``(f, grad, hess)`` with shapes ``()``, ``(m,)``, ``(m, m)`` (Hessian symmetrised).
+    """
+    t = np.append(theta, -1.0)
+    At = A @ t
+    St = S @ t
+    a = float(t @ At)
+    b = float(t @ St)
+    gA, gS = At[:-1], St[:-1]
+    f = a / b
+    grad = (2.0 / b) * gA - (2.0 * a / (b * b)) * gS
+    cross = np.outer(gA, gS)
+    hess = (
+        (2.0 / b) * A[:-1, :-1]
+        - (4.0 / (b * b)) * (cross + cross.T)
+        + (8.0 * a / b**3) * np.outer(gS, gS)
+        - (2.0 * a / (b * b)) * S[:-1, :-1]
+    )
+    return f, grad, 0.5 * (hess + hess.T)

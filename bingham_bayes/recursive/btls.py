@@ -1,0 +1,610 @@
+r"""Recursive B-TLS approximations (thesis section 5.6, Algorithms 7, 8, 9).
+
+Model of chapter 5: equal, independent noise of variance :math:`s^2` on every column of
+a sample :math:`d = [x; y]`, so the likelihood of ``k`` samples (with forgetting) is
+:math:`\exp(t^T\Omega_D t / t^T t)`, :math:`\Omega_D = -\sum_i \lambda^{k-i} d_i d_i^T /
+(2 s^2)`, :math:`t = [\theta; -1]`.
+
+- :class:`IILRTLS` (Alg. 7): Bingham prior; RTLS inverse iteration for the mode and
+  the Laplace precision at the current estimate.
+- :class:`LRTLS` (Alg. 8): normal prior; Levenberg-Marquardt steps on the log posterior
+  per sample and the Laplace precision.
+- :class:`VBRTLS` (Alg. 9): normal prior, ``m = 1``; Levenberg-Marquardt steps on the
+  closed-form ELBO (:mod:`bingham_bayes.approx.vb1d`) per sample.
+
+Their batch counterparts are :class:`~bingham_bayes.distributions.btls.BTLSPosterior`
+(``map``, ``laplace(jacobian=False)``) and
+:class:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior` (``map``, ``laplace``,
+``vb``) of the same forgotten :math:`\Omega`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import special
+
+from .. import _linalg, _validate
+from ..distributions.normal import Normal
+from ._base import (
+    RecursiveEstimator,
+    as_bool,
+    information_step,
+    normal_or_raise,
+    ratio_derivatives_1,
+    theta_from_direction,
+)
+
+__all__ = ["IILRTLS", "LRTLS", "VBRTLS", "elbo_derivatives"]
+
+
+def _noise_var(noise_var: float) -> float:
+    s2 = float(noise_var)
+    if not np.isfinite(s2) or s2 <= 0:
+        raise ValueError(f"`noise_var` must be a positive finite number; got {noise_var!r}")
+    return s2
+
+
+def _damping(damping0: float, damping_bounds: tuple[float, float], iota: float, i_max: int):
+    lo, hi = (float(b) for b in damping_bounds)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= hi):
+        raise ValueError(
+            f"`damping_bounds` must be finite with 0 < lower <= upper; got {damping_bounds!r}"
+        )
+    lam0 = float(damping0)
+    if not (lo <= lam0 <= hi):
+        raise ValueError(
+            f"`damping0` must lie in `damping_bounds` {damping_bounds}; got {damping0!r}"
+        )
+    iota = float(iota)
+    if not (np.isfinite(iota) and iota > 1.0):
+        raise ValueError(f"`iota` must be a finite number > 1; got {iota!r}")
+    if not isinstance(i_max, (int, np.integer)) or isinstance(i_max, bool) or i_max < 1:
+        raise ValueError(f"`i_max` must be a positive int; got {i_max!r}")
+    return lam0, lo, hi, iota, int(i_max)
+
+
+class IILRTLS(RecursiveEstimator):
+    r"""Inverse-iteration Laplace RTLS (thesis Algorithm 7): B-TLS with a Bingham prior.
+
+    Parameters
+    ----------
+    m : int
+        Number of parameters; a sample has length ``m + 1``.
+    noise_var : float
+        Noise variance :math:`s^2` of every column.
+    prior : array_like, shape (m + 1, m + 1), optional
+        Symmetric Bingham prior matrix :math:`\Phi_p` in the package's convention
+        (density :math:`\exp(v^T\Phi_p v)` of :math:`v = t/|t|`, eq. 5.13 as
+        ``Bingham(Phi_p)``); default ``None``, the uniform prior on the sphere.
+    theta0 : array_like, shape (m,), optional
+        Initial estimate :math:`\mu_0`; default the prior's mode (zeros for the uniform
+        prior).
+    shift : float, optional
+        Isotropic shift :math:`\kappa_0 > 0` (default 10) making the initial
+        information positive definite; it does not change the posterior (see Notes).
+    forgetting : float, optional
+        :math:`\lambda \in (0, 1]` (the thesis's Algorithm 7 has none; added here).
+    forget_prior : bool, optional
+        Forget the prior with the data (default ``False``: the prior is kept, which
+        bounds :math:`P`).
+
+    Raises
+    ------
+    ValueError
+        For bad ``m``, ``noise_var``, ``prior``, ``theta0``, ``shift`` or ``forgetting``.
+
+    Notes
+    -----
+    The posterior of :math:`v` is ``Bingham(Omega)`` with
+    :math:`\Omega = \Phi_p - \sum_i\lambda^{k-i} d_i d_i^T / (2s^2)` (eq. 5.18). As
+    :math:`v^T v = 1`, :math:`\Omega` and :math:`\Omega - \kappa I` define the same
+    distribution; the algorithm inverts :math:`P^{-1} = \kappa I - \Omega` with
+    :math:`\kappa = \lambda_{max}(\Phi_p) + \kappa_0`, recursively by eq. (5.37)
+    (Sherman-Morrison with weight :math:`1/(2s^2)`, plus forgetting). The thesis's
+    :math:`P \leftarrow \Phi_p^{-1}` (line 3) with Tab. 6.1's :math:`\Phi_p =
+    \mathrm{diag}(10, 10)` is this with the uniform prior and :math:`\kappa_0 = 10`: it
+    is written in the :math:`\exp(-v^T\Phi v)` convention of eq. 2.9, i.e. the
+    package's :math:`-\Phi_p`. Per sample: :math:`z = P[\hat\mu; -1]` and
+    :math:`\hat\mu = -z_{1:m}/z_{m+1}` (line 7 prints :math:`V_{12}/v_{22}`: the minus
+    sign is missing; the loop index ``k`` / sample ``d_i`` mismatch is also a typo).
+    The Laplace covariance :math:`\hat\Sigma_B` of lines 2 and 8 (Lemma 5, eq. 5.22, which is
+    garbled) is taken as the inverse of :math:`-\nabla^2_\theta\, t^T\Omega t / t^T t`
+    at :math:`\hat\mu`, the Laplace approximation of the likelihood-times-prior
+    kernel without the Jacobian of :math:`\theta \mapsto v` (as
+    :meth:`~bingham_bayes.distributions.btls.BTLSPosterior.laplace` with
+    ``jacobian=False``).
+    """
+
+    algorithm = "IILRTLS"
+    _fields = {
+        "theta": "m",
+        "precision": "mm",
+        "P": "nn",
+        "R": "nn",
+        "Rp": "nn",
+        "noise_var": "float",
+        "forgetting": "float",
+        "forget_prior": "bool",
+        "n": "int",
+        "n_resync": "int",
+    }
+
+    def __init__(
+        self,
+        m: int,
+        *,
+        noise_var: float,
+        prior: ArrayLike | None = None,
+        theta0: ArrayLike | None = None,
+        shift: float = 10.0,
+        forgetting: float = 1.0,
+        forget_prior: bool = False,
+    ):
+        if not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m < 1:
+            raise ValueError(f"`m` must be a positive int; got {m!r}")
+        self._m = m = int(m)
+        n = m + 1
+        self._noise_var = _noise_var(noise_var)
+        kappa0 = float(shift)
+        if not (np.isfinite(kappa0) and kappa0 > 0):
+            raise ValueError(f"`shift` must be a positive finite number; got {shift!r}")
+        if prior is None:
+            Phi = np.zeros((n, n))
+        else:
+            Phi = _validate.as_symmetric_matrix(prior, "prior")
+            if Phi.shape != (n, n):
+                raise ValueError(f"`prior` must have shape ({n}, {n}); got {Phi.shape}")
+        ev, U = np.linalg.eigh(Phi)
+        self._Rp = (ev[-1] + kappa0) * np.eye(n) - Phi
+        self._Rp = 0.5 * (self._Rp + self._Rp.T)
+        if theta0 is not None:
+            th0 = _validate.as_finite_array(theta0, "theta0")
+            if th0.shape != (m,):
+                raise ValueError(f"`theta0` must have shape ({m},); got {th0.shape}")
+        elif prior is not None and abs(U[-1, -1]) > 1e-12 and ev[-1] > ev[-2]:
+            th0 = -U[:-1, -1] / U[-1, -1]
+        else:
+            th0 = np.zeros(m)
+        self._theta = np.array(th0, dtype=np.float64)
+        self._R = self._Rp.copy()
+        self._P = _linalg.cholesky_inverse(self._Rp)
+        self._forgetting = _validate.as_forgetting(forgetting)
+        self._forget_prior = as_bool(forget_prior, "forget_prior")
+        self._n = 0
+        self._n_resync = 0
+        self._precision = self._laplace_precision(self._R, self._theta)
+
+    @staticmethod
+    def _laplace_precision(R: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        return -ratio_derivatives_1(theta, -R, np.eye(R.shape[0]))[2]
+
+    def _step(self, d: np.ndarray) -> None:
+        w = 0.5 / self._noise_var
+        R, P, resync = information_step(
+            self._R, self._P, self._Rp, d, w, self._forgetting, self._forget_prior
+        )
+        th = theta_from_direction(P @ np.append(self._theta, -1.0))
+        prec = self._laplace_precision(R, th)
+        if not np.isfinite(prec).all():
+            raise FloatingPointError("the Laplace precision is not finite; state unchanged")
+        self._R, self._P, self._theta, self._precision = R, P, th, prec
+        self._n += 1
+        self._n_resync += int(resync)
+
+    @property
+    def Omega(self) -> np.ndarray:  # noqa: N802
+        r"""Posterior matrix :math:`-P^{-1} = \Omega - \kappa I` (the Bingham of :math:`\Omega`)."""
+        return -self._R.copy()
+
+    @property
+    def precision(self) -> np.ndarray:
+        """Laplace precision at :attr:`estimate`, shape ``(m, m)`` (a copy)."""
+        return self._precision.copy()
+
+    @property
+    def posterior(self) -> Normal:
+        r"""Laplace approximation :math:`q_L(\theta|\hat\mu)` on R^m (Lebesgue).
+
+        Raises
+        ------
+        ValueError
+            If the precision at the estimate is not positive definite.
+        """
+        return normal_or_raise(self._theta, self._precision, "Laplace")
+
+
+class LRTLS(RecursiveEstimator):
+    r"""Recursive Laplace TLS (thesis Algorithm 8): normal prior, LM steps per sample.
+
+    Parameters
+    ----------
+    prior_mean : array_like, shape (m,)
+        Prior mean :math:`\mu_p` (also the initial estimate).
+    prior_cov : array_like, shape (m, m)
+        Prior covariance :math:`\Sigma_p`, symmetric positive definite (a scalar for
+        m = 1).
+    noise_var : float
+        Noise variance :math:`s^2` of every column.
+    forgetting : float, optional
+        :math:`\lambda \in (0, 1]` applied to the data term only (the prior is kept, as
+        :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.update`).
+    i_max : int, optional
+        Levenberg-Marquardt trials per sample (thesis: 1 suffices).
+    damping0 : float, optional
+        Initial damping :math:`\lambda_0` (Tab. 6.1: ``1e-10``).
+    damping_bounds : tuple of float, optional
+        :math:`[\lambda_{min}, \lambda_{max}]` (Tab. 6.1: ``(1e-10, 1e10)``).
+    iota : float, optional
+        Damping factor :math:`\iota > 1` (Tab. 6.1: 2).
+
+    Raises
+    ------
+    ValueError
+        For a bad prior, ``noise_var``, ``forgetting`` or damping settings.
+
+    Notes
+    -----
+    With :math:`J(\theta) = -t^T\Omega t / t^T t + \tfrac12 (\theta - \mu_p)^T
+    \Sigma_p^{-1} (\theta - \mu_p)` (the negative log posterior up to a constant), per
+    sample: :math:`\Omega \leftarrow \lambda\Omega - d d^T / (2s^2)`, then ``i_max``
+    trials :math:`\hat\mu = \mu - (H + \lambda_d I)^{-1} g` (:math:`g, H` the gradient
+    and Hessian of :math:`J` at :math:`\mu`), accepted (damping / :math:`\iota`) when
+    :math:`J(\hat\mu) \le J(\mu)`, else rejected (damping :math:`\times\,\iota`); a
+    trial with :math:`H + \lambda_d I` not positive definite counts as rejected.
+    Corrections of the printed algorithm: lines 8 and 10 and eqs. (5.38)-(5.39) use
+    the density :math:`p(X|\theta)\mathcal G(\mu)` where the negative *log* posterior is
+    meant; its :math:`\Phi` accumulates :math:`+d d^T/(2s^2)`, i.e. :math:`\Phi =
+    -\Omega`. Line 15 refreshes the Laplace covariance only after an accepted step;
+    here the precision :math:`H` is refreshed after every sample (at the current
+    :math:`\mu` and the new data), keeping the previous one if :math:`H` is not
+    positive definite.
+    """
+
+    algorithm = "LRTLS"
+    _fields = {
+        "theta": "m",
+        "precision": "mm",
+        "Omega": "nn",
+        "prior_mean": "m",
+        "prior_precision": "mm",
+        "noise_var": "float",
+        "forgetting": "float",
+        "damping": "float",
+        "damping_min": "float",
+        "damping_max": "float",
+        "iota": "float",
+        "i_max": "int",
+        "n": "int",
+        "n_accepted": "int",
+    }
+
+    def __init__(
+        self,
+        prior_mean: ArrayLike,
+        prior_cov: ArrayLike,
+        *,
+        noise_var: float,
+        forgetting: float = 1.0,
+        i_max: int = 1,
+        damping0: float = 1e-10,
+        damping_bounds: tuple[float, float] = (1e-10, 1e10),
+        iota: float = 2.0,
+    ):
+        prior = Normal(prior_mean, prior_cov)
+        self._m = m = prior.dim
+        self._prior_mean = prior.mean
+        self._prior_precision = prior.precision
+        self._noise_var = _noise_var(noise_var)
+        self._forgetting = _validate.as_forgetting(forgetting)
+        lam0, lo, hi, iota, i_max = _damping(damping0, damping_bounds, iota, i_max)
+        self._damping, self._damping_min, self._damping_max = lam0, lo, hi
+        self._iota, self._i_max = iota, i_max
+        self._Omega = np.zeros((m + 1, m + 1))
+        self._theta = self._prior_mean.copy()
+        self._precision = self._prior_precision.copy()
+        self._n = 0
+        self._n_accepted = 0
+
+    def _objective(self, theta: np.ndarray, Omega: np.ndarray):
+        f, g, h = ratio_derivatives_1(theta, Omega, np.eye(self._m + 1))
+        r = theta - self._prior_mean
+        Pr = self._prior_precision @ r
+        return float(-f + 0.5 * r @ Pr), Pr - g, self._prior_precision - h
+
+    def _step(self, d: np.ndarray) -> None:
+        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * np.outer(d, d)
+        mu = self._theta
+        J, g, H = self._objective(mu, Omega)
+        damp, accepted = self._damping, 0
+        eye = np.eye(self._m)
+        for _ in range(self._i_max):
+            try:
+                Lc = np.linalg.cholesky(H + damp * eye)
+            except np.linalg.LinAlgError:
+                damp = min(damp * self._iota, self._damping_max)
+                continue
+            step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
+            mu_hat = mu - step
+            J2, g2, H2 = self._objective(mu_hat, Omega)
+            if np.isfinite(J2) and J2 <= J:
+                damp = max(damp / self._iota, self._damping_min)
+                mu, J, g, H = mu_hat, J2, g2, H2
+                accepted += 1
+            else:
+                damp = min(damp * self._iota, self._damping_max)
+        prec = self._precision
+        if np.isfinite(H).all():
+            try:
+                np.linalg.cholesky(H)
+                prec = H
+            except np.linalg.LinAlgError:
+                pass
+        if not (np.isfinite(Omega).all() and np.isfinite(mu).all()):
+            raise FloatingPointError("the update is not finite; the state is unchanged")
+        self._Omega, self._theta, self._precision, self._damping = Omega, mu, prec, damp
+        self._n += 1
+        self._n_accepted += accepted
+
+    @property
+    def Omega(self) -> np.ndarray:  # noqa: N802
+        r"""Forgotten data matrix :math:`\Omega = -\sum_i\lambda^{k-i} d_i d_i^T/(2s^2)`."""
+        return self._Omega.copy()
+
+    @property
+    def precision(self) -> np.ndarray:
+        """Laplace precision (negative Hessian of the log posterior), ``(m, m)``."""
+        return self._precision.copy()
+
+    @property
+    def posterior(self) -> Normal:
+        r"""Laplace approximation :math:`q_L(\theta|\mu)` on R^m (Lebesgue)."""
+        return normal_or_raise(self._theta, self._precision, "Laplace")
+
+
+# ---------------------------------------------------------------------- VB (m = 1)
+_SQRT_PI = math.sqrt(math.pi)
+_HALF_LOG_2PI_E = 0.5 * (math.log(2.0 * math.pi) + 1.0)
+#: Beyond this |z| the Faddeeva derivatives come from the asymptotic series.
+_ASYMPTOTIC_Z = 8.0
+_N_TERMS = 40
+_J = np.arange(_N_TERMS)
+# a_j = (2j - 1)!! / 2^j, the coefficients of w(z) ~ i/sqrt(pi) sum_j a_j z^-(2j+1)
+_A = np.concatenate([[1.0], np.cumprod((2.0 * _J[1:] - 1.0) / 2.0)])
+# (-1)^k (2j+1)(2j+2)...(2j+k) for k = 0..4: the k-th derivative of z^-(2j+1) is this
+# times z^-(2j+1+k)
+_RISE = np.stack(
+    [np.prod([-(2.0 * _J + 1.0 + i) for i in range(k)], axis=0) * np.ones(_N_TERMS)
+     for k in range(5)]
+)  # fmt: skip
+
+
+def _faddeeva_derivatives(z: complex) -> np.ndarray:
+    r"""Return ``[w, w', w'', w''', w'''']`` at ``z`` (Im z > 0), without cancellation.
+
+    For :math:`|z| < 8` from ``scipy.special.wofz`` and the recursion
+    :math:`w' = 2i/\sqrt\pi - 2 z w`, :math:`w^{(k+1)} = -2k\, w^{(k-1)} - 2 z w^{(k)}`;
+    beyond, where that recursion cancels (:math:`|w^{(k)}| \sim |z|^{-k-1}` from terms of
+    order :math:`|z|^{-k+1}`), from the asymptotic series
+    :math:`w(z) = \frac{i}{\sqrt\pi}\sum_j \frac{(2j-1)!!}{2^j} z^{-(2j+1)}` differentiated
+    term by term (40 terms: truncation error far below round-off for :math:`|z| \ge 8`).
+    """
+    if abs(z) < _ASYMPTOTIC_Z:
+        w = complex(special.wofz(z))
+        out = [w, 2j / _SQRT_PI - 2.0 * z * w]
+        for k in range(1, 4):
+            out.append(-2.0 * k * out[k - 1] - 2.0 * z * out[k])
+        return np.array(out)
+    zinv = 1.0 / z
+    powers = zinv ** (2 * _J + 1)  # z^-(2j+1)
+    out = np.empty(5, dtype=complex)
+    zk = 1.0 + 0j
+    for k in range(5):
+        out[k] = (1j / _SQRT_PI) * np.sum(_A * _RISE[k] * powers) * zk
+        zk *= zinv
+    return out
+
+
+def elbo_derivatives(
+    mu: float, var: float, Omega: np.ndarray, prior_mean: float, prior_var: float
+) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""Closed-form ELBO of :math:`q = \mathcal N(\mu, v)` with its derivatives in ``(mu, v)``.
+
+    Parameters
+    ----------
+    mu : float
+        Variational mean.
+    var : float
+        Variational variance :math:`v > 0` (the thesis's :math:`\mathrm{vec}\,\Sigma`).
+    Omega : numpy.ndarray, shape (2, 2)
+        :math:`[[a, b], [b, c]] = -D^T D / (2 s^2)` (forgotten).
+    prior_mean, prior_var : float
+        The normal prior :math:`\mathcal N(\mu_p, \sigma_p^2)`.
+
+    Returns
+    -------
+    value : float
+        :math:`\mathcal L` of :func:`bingham_bayes.approx.vb1d.elbo_1d` (thesis eq. 5.33,
+        corrected there).
+    grad : numpy.ndarray, shape (2,)
+        :math:`(\partial_\mu, \partial_v)\mathcal L`.
+    hess : numpy.ndarray, shape (2, 2)
+        Its Hessian.
+
+    Notes
+    -----
+    The data term is :math:`a + (c - a)\,\mathrm{Im}\,G - 2b\,\mathrm{Re}\,G` with
+    :math:`G(\mu, v) = E_q[1/(\theta - i)] = i\sqrt\pi\,\kappa\, w(z)`,
+    :math:`\kappa = 1/\sqrt{2v}`, :math:`z = (i - \mu)\kappa`
+    (:mod:`bingham_bayes.approx.vb1d`). As a Gaussian smoothing, :math:`G` solves the heat
+    equation :math:`\partial_v G = \tfrac12\partial_\mu^2 G`, so every derivative is a
+    :math:`\mu`-derivative, :math:`\partial_\mu^k G = i\sqrt\pi\,\kappa(-\kappa)^k
+    w^{(k)}(z)`: :math:`G_v = \tfrac12 G_{\mu\mu}`,
+    :math:`G_{\mu v} = \tfrac12 G_{\mu\mu\mu}`,
+    :math:`G_{vv} = \tfrac14 G_{\mu\mu\mu\mu}`. The Faddeeva derivatives come from
+    :func:`_faddeeva_derivatives` (asymptotic series for :math:`|z| \ge 8`, i.e. for a
+    concentrated :math:`q`, where the recursion through eq. 5.36 cancels). The thesis
+    gives no formula ("needlessly long", after eq. 5.41); this one is checked against
+    mpmath, torch autograd and finite differences in ``tests/recursive``.
+    """
+    a, b, cc = float(Omega[0, 0]), float(Omega[0, 1]), float(Omega[1, 1])
+    kappa = 1.0 / math.sqrt(2.0 * var)
+    z = (1j - mu) * kappa
+    wk = _faddeeva_derivatives(z)
+    Gk = (1j * _SQRT_PI * kappa) * (-kappa) ** np.arange(5) * wk  # d^k G / d mu^k
+
+    def ell(x: complex) -> float:
+        return (cc - a) * x.imag - 2.0 * b * x.real
+
+    r = mu - prior_mean
+    val = (
+        a
+        + ell(Gk[0])
+        - 0.5 * math.log(2.0 * math.pi * prior_var)
+        - (var + r * r) / (2.0 * prior_var)
+        + _HALF_LOG_2PI_E
+        + 0.5 * math.log(var)
+    )
+    L_mu = ell(Gk[1]) - r / prior_var
+    L_v = 0.5 * ell(Gk[2]) - 0.5 / prior_var + 0.5 / var
+    L_mumu = ell(Gk[2]) - 1.0 / prior_var
+    L_muv = 0.5 * ell(Gk[3])
+    L_vv = 0.25 * ell(Gk[4]) - 0.5 / var**2
+    return val, np.array([L_mu, L_v]), np.array([[L_mumu, L_muv], [L_muv, L_vv]])
+
+
+class VBRTLS(RecursiveEstimator):
+    r"""Recursive variational-Bayes TLS (thesis Algorithm 9), ``m = 1``.
+
+    Parameters
+    ----------
+    prior_mean : float
+        Prior mean :math:`\mu_p` (also the initial variational mean).
+    prior_var : float
+        Prior variance :math:`\sigma_p^2` (also the initial variational variance;
+        Tab. 6.1: :math:`z_0 = [\mu_p, \Sigma_p]`).
+    noise_var : float
+        Noise variance :math:`s^2` of both columns.
+    forgetting : float, optional
+        :math:`\lambda \in (0, 1]` on the data term (prior kept).
+    i_max : int, optional
+        Levenberg-Marquardt trials per sample (Fig. 6.4 uses 1 and 10).
+    damping0, damping_bounds, iota : optional
+        Damping settings of Tab. 6.1 (``1e-10``, ``(1e-10, 1e10)``, 2).
+
+    Raises
+    ------
+    ValueError
+        For bad prior, noise, forgetting or damping settings.
+
+    Notes
+    -----
+    Per sample: :math:`\Omega \leftarrow \lambda\Omega - d d^T/(2s^2)`, then ``i_max``
+    trials :math:`\hat z = z - (H + \lambda_d I)^{-1} g` on :math:`-\mathcal L` over
+    :math:`z = (\mu, v)` with :func:`elbo_derivatives`, rejected when
+    :math:`-\mathcal L` increases, :math:`\hat v \le 0` (line 9) or
+    :math:`H + \lambda_d I` is not positive definite. The ELBO is the closed form of
+    :mod:`bingham_bayes.approx.vb1d` (thesis eq. 5.33 with its typos corrected there); the
+    fixed point is :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.vb`.
+    Typos of the printed algorithm: line 1 sets ``d`` where ``z`` is meant (``d`` is
+    also the data), line 2's :math:`\lambda_p` is :math:`\lambda_0`, and line 8 steps
+    from ``d`` instead of ``z``. Only ``m = 1`` has a closed-form ELBO (the thesis
+    likewise); for ``m > 1`` use ``NormalPriorTLSPosterior.vb(method="cubature")`` on
+    the forgotten :math:`\Omega`.
+    """
+
+    algorithm = "VBRTLS"
+    _fields = {
+        "theta": "m",
+        "var": "float",
+        "Omega": "nn",
+        "prior_mean": "float",
+        "prior_var": "float",
+        "noise_var": "float",
+        "forgetting": "float",
+        "damping": "float",
+        "damping_min": "float",
+        "damping_max": "float",
+        "iota": "float",
+        "i_max": "int",
+        "n": "int",
+        "n_accepted": "int",
+    }
+
+    def __init__(
+        self,
+        prior_mean: float,
+        prior_var: float,
+        *,
+        noise_var: float,
+        forgetting: float = 1.0,
+        i_max: int = 1,
+        damping0: float = 1e-10,
+        damping_bounds: tuple[float, float] = (1e-10, 1e10),
+        iota: float = 2.0,
+    ):
+        mp = _validate.as_finite_array(prior_mean, "prior_mean").reshape(-1)
+        vp = _validate.as_finite_array(prior_var, "prior_var").reshape(-1)
+        if mp.shape != (1,) or vp.shape != (1,):
+            raise ValueError(
+                "VBRTLS needs m = 1: `prior_mean` and `prior_var` must be scalars; got shapes "
+                f"{np.shape(prior_mean)} and {np.shape(prior_var)} (for m > 1 use "
+                "NormalPriorTLSPosterior.vb(method='cubature'))"
+            )
+        if not vp[0] > 0:
+            raise ValueError(f"`prior_var` must be positive; got {float(vp[0])!r}")
+        self._m = 1
+        self._prior_mean, self._prior_var = float(mp[0]), float(vp[0])
+        self._noise_var = _noise_var(noise_var)
+        self._forgetting = _validate.as_forgetting(forgetting)
+        lam0, lo, hi, iota, i_max = _damping(damping0, damping_bounds, iota, i_max)
+        self._damping, self._damping_min, self._damping_max = lam0, lo, hi
+        self._iota, self._i_max = iota, i_max
+        self._Omega = np.zeros((2, 2))
+        self._theta = np.array([self._prior_mean])
+        self._var = self._prior_var
+        self._n = 0
+        self._n_accepted = 0
+
+    def _step(self, d: np.ndarray) -> None:
+        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * np.outer(d, d)
+        mp, vp = self._prior_mean, self._prior_var
+        z = np.array([self._theta[0], self._var])
+        L, g, H = elbo_derivatives(z[0], z[1], Omega, mp, vp)
+        J, g, H = -L, -g, -H
+        damp, accepted = self._damping, 0
+        eye = np.eye(2)
+        for _ in range(self._i_max):
+            try:
+                Lc = np.linalg.cholesky(H + damp * eye)
+            except np.linalg.LinAlgError:
+                damp = min(damp * self._iota, self._damping_max)
+                continue
+            z_hat = z - np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
+            if not (z_hat[1] > 0 and np.isfinite(z_hat).all()):
+                damp = min(damp * self._iota, self._damping_max)
+                continue
+            L2, g2, H2 = elbo_derivatives(z_hat[0], z_hat[1], Omega, mp, vp)
+            if np.isfinite(L2) and -L2 <= J:
+                damp = max(damp / self._iota, self._damping_min)
+                z, J, g, H = z_hat, -L2, -g2, -H2
+                accepted += 1
+            else:
+                damp = min(damp * self._iota, self._damping_max)
+        if not np.isfinite(Omega).all():
+            raise FloatingPointError("the update is not finite; the state is unchanged")
+        self._Omega, self._theta, self._var, self._damping = Omega, z[:1].copy(), float(z[1]), damp
+        self._n += 1
+        self._n_accepted += accepted
+
+    @property
+    def Omega(self) -> np.ndarray:  # noqa: N802
+        r"""Forgotten data matrix :math:`\Omega = -\sum_i\lambda^{k-i} d_i d_i^T/(2s^2)`."""
+        return self._Omega.copy()
+
+    @property
+    def posterior(self) -> Normal:
+        r"""The variational approximation :math:`q_{VB}(\theta|z) = \mathcal N(\mu, v)`."""
+        return Normal(self._theta, [[self._var]])
