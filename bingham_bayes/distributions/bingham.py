@@ -158,8 +158,10 @@ class Bingham:
             ``"auto"`` (exact: ``"bessel"`` for d = 2, ``"contour"`` otherwise),
             ``"bessel"`` (d = 2, closed form), ``"contour"`` (exact, any d, about
             1e-13), ``"saddlepoint1"``/``"saddlepoint2"``/``"saddlepoint3"``
-            (Kume-Wood approximations; errors up to 0.154/0.07/0.065 in log c), ``"mc"``
-            (Monte Carlo check with ``size`` uniform points; for its standard error use
+            (Kume-Wood approximations; errors up to 0.154 / 0.085 / 0.083 in log c
+            for d <= 10, see
+            :func:`~bingham_bayes.special.normalizer.log_normalizer_saddlepoint`),
+            ``"mc"`` (Monte Carlo check with ``size`` uniform points; for its standard error use
             :func:`bingham_bayes.special.normalizer.log_normalizer_mc`).
         rng : numpy.random.Generator or int, optional
             Only for ``"mc"``.

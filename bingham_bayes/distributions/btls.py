@@ -214,7 +214,7 @@ class BTLSPosterior:
 
     @property
     def Omega(self) -> np.ndarray:  # noqa: N802 (the thesis's name)
-        r"""Posterior matrix :math:`\\Omega`, shape ``(m + 1, m + 1)``."""
+        r"""Posterior matrix :math:`\Omega`, shape ``(m + 1, m + 1)``."""
         return self._Omega.copy()
 
     @property
@@ -266,7 +266,7 @@ class BTLSPosterior:
         return _out(math.log(2.0) + f + j - self.direction.log_normalizer())
 
     def pdf(self, theta: ArrayLike) -> np.ndarray | float:
-        r"""Density of :math:`\\theta`; see :meth:`logpdf`.
+        r"""Density of :math:`\theta`; see :meth:`logpdf`.
 
         Parameters
         ----------
@@ -384,7 +384,7 @@ class BTLSPosterior:
         *,
         rng: np.random.Generator | int | None = None,
     ) -> np.ndarray:
-        r"""Exact i.i.d. draws of :math:`\\theta` (Bingham rejection sampler, eq. 5.16).
+        r"""Exact i.i.d. draws of :math:`\theta` (Bingham rejection sampler, eq. 5.16).
 
         Parameters
         ----------
@@ -573,7 +573,7 @@ class NormalPriorTLSPosterior:
 
     @property
     def Omega(self) -> np.ndarray:  # noqa: N802
-        r"""Data matrix :math:`\\Omega`."""
+        r"""Data matrix :math:`\Omega`."""
         return self._Omega.copy()
 
     @property
@@ -623,8 +623,8 @@ class NormalPriorTLSPosterior:
 
         Notes
         -----
-        Damping as thesis Tab. 6.1: :math:`\\lambda \\in [10^{-10}, 10^{10}]`,
-        :math:`\\lambda_0 = 10^{-10}`, :math:`\\iota = 2`; analytic gradient and Hessian.
+        Damping as thesis Tab. 6.1: :math:`\lambda \in [10^{-10}, 10^{10}]`,
+        :math:`\lambda_0 = 10^{-10}`, :math:`\iota = 2`; analytic gradient and Hessian.
         """
         return self._map
 

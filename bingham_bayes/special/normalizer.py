@@ -133,6 +133,20 @@ def _shifted(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     kappa = top[..., None] - lam  # >= 0, min 0
     # g(s) = sum 1/(2(kappa+s)) - 1 is convex decreasing with g(1/2) >= 0: Newton from
     # s = 1/2 increases monotonically to the root, which lies in [1/2, d/2].
+    if lam.ndim == 1:  # one vector: plain floats are several times faster than numpy
+        ks = kappa.tolist()
+        s1 = 0.5
+        for _ in range(60):
+            g = dg = 0.0
+            for k in ks:
+                inv = 1.0 / (k + s1)
+                g += inv
+                dg += inv * inv
+            step = (0.5 * g - 1.0) / (-0.5 * dg)
+            s1 -= step
+            if abs(step) <= 1e-15 * s1:
+                break
+        return top + s1, kappa + s1
     s = np.full(top.shape, 0.5)
     for _ in range(60):
         inv = 1.0 / (kappa + s[..., None])
@@ -277,14 +291,24 @@ def log_normalizer_saddlepoint(lam: ArrayLike, order: int = 3) -> np.ndarray | f
     With the shift used by :func:`log_normalizer_contour` the saddle point is
     :math:`\hat t = 0`, and with :math:`K^{(j)} = \tfrac{(j-1)!}{2}\sum\lambda_i'^{-j}`,
     :math:`\hat c_1 = e^{\sigma}\, 2^{1/2}\pi^{(d-1)/2} K''^{-1/2} \prod\lambda_i'^{-1/2}`.
-    Maximum absolute error of :math:`\log c` measured over 3000 random concentration
-    vectors per dimension, d = 2..10, concentrations 0..1e8 (asserted on a grid in
-    tests/special/test_normalizer.py): order 1 at most 0.1534, order 2 at most 0.066,
-    order 3 at most 0.061 (asserted: 0.1535, 0.07, 0.065). Order 1's worst case is the
-    limit where one direction dominates: ``R`` then approaches a scaled chi-square with
-    one degree of freedom, whose saddle-point density is off by the Stirling factor
-    :math:`\log(\Gamma(1/2) / \sqrt{2\pi/e}) = (1 - \log 2)/2 = 0.1534`; the errors
-    vanish as ``d -> inf`` at low concentration.
+    Absolute error of :math:`\log c`. Order 1: at most
+    :math:`(1 - \log 2)/2 = 0.1534` for every d, the limit where one direction dominates
+    (``R`` then approaches a scaled chi-square with one degree of freedom, whose
+    saddle-point density is off by the Stirling factor of :math:`\Gamma(1/2)`). Orders 2
+    and 3: their worst case found (random and structured search with Nelder-Mead
+    refinement over concentrations 1e-3..1e8) is one zero eigenvalue with the other
+    d - 1 equal, at concentration about 5-10; the largest errors, by d, are
+
+    ====  =====  =====  =====  =====  =====  =====  =====  =====  =====
+    d     2      3      4      5      6      7      8      9      10
+    ====  =====  =====  =====  =====  =====  =====  =====  =====  =====
+    2nd   0.053  0.063  0.069  0.074  0.077  0.079  0.081  0.083  0.085
+    3rd   0.045  0.058  0.066  0.071  0.074  0.078  0.080  0.082  0.083
+    ====  =====  =====  =====  =====  =====  =====  =====  =====  =====
+
+    (asserted with a margin of 0.002 in tests/special/test_normalizer.py). At a given
+    point the higher orders are not always better than order 1. All three cost about
+    as much as the exact contour method, which should be preferred.
 
     References
     ----------
@@ -367,7 +391,7 @@ def log_normalizer(lam: ArrayLike, *, method: str = "auto") -> np.ndarray | floa
     Returns
     -------
     float or numpy.ndarray
-        :math:`\\log c`.
+        :math:`\log c`.
 
     Raises
     ------

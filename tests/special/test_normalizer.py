@@ -320,17 +320,36 @@ def test_high_concentration_moments_are_gaussian_limit():
 # ----------------------------------------------------------------- approximations
 
 
+# documented worst-case errors of orders 2 and 3 by dimension (normalizer docstring)
+SPA_BOUNDS = {
+    2: (0.053, 0.045),
+    3: (0.063, 0.058),
+    4: (0.069, 0.066),
+    5: (0.074, 0.071),
+    6: (0.077, 0.074),
+    7: (0.079, 0.078),
+    8: (0.081, 0.080),
+    9: (0.083, 0.082),
+    10: (0.085, 0.083),
+}
+
+
 @pytest.mark.parametrize("d", [2, 3, 4, 6, 10])
 def test_saddlepoint_within_documented_bounds(d):
     rng = np.random.default_rng(10 + d)
     lam = -(10 ** rng.uniform(-3, 8, size=(300, d))) * (rng.random((300, d)) < 0.9)
+    # plus the worst family: one zero eigenvalue and d - 1 equal ones
+    family = -np.outer(np.logspace(-3, 8, 200), np.r_[0.0, np.ones(d - 1)])
+    lam = np.vstack([lam, family])
     exact = nz.log_normalizer_contour(lam)
-    bounds = {1: 0.1535, 2: 0.07, 3: 0.065}
+    b2, b3 = SPA_BOUNDS[d]
+    bounds = {1: 0.1534 + 0.002, 2: b2 + 0.002, 3: b3 + 0.002}
     errs = {}
     for order, bound in bounds.items():
         errs[order] = np.max(np.abs(nz.log_normalizer_saddlepoint(lam, order) - exact))
         assert errs[order] < bound
-    assert errs[3] < errs[1]
+    # the bounds are attained (within 0.01): they are not loose
+    assert errs[1] > 0.1534 - 0.01 and errs[2] > b2 - 0.01 and errs[3] > b3 - 0.01
 
 
 def test_monte_carlo_agrees_within_5_se():
