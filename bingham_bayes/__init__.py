@@ -7,7 +7,9 @@ import sys as _sys
 
 from . import tls
 from ._version import __version__
+from .approx.compare import Comparison, compare
 from .approx.ground_truth import GroundTruth, KLResult, ground_truth, kl
+from .approx.sbc import Approximation, EIVModel, coverage, sbc
 from .approx.vb1d import VBConvergenceWarning
 from .distributions.bgtls import BGTLSPosterior, conjugate_prior, simulate_eiv
 from .distributions.bingham import Bingham, BinghamFitWarning
@@ -37,6 +39,12 @@ __all__ = [
     "KLResult",
     "ground_truth",
     "kl",
+    "compare",
+    "Comparison",
+    "sbc",
+    "coverage",
+    "EIVModel",
+    "Approximation",
     "faddeeva",
     "tls",
     "ls",
