@@ -17,7 +17,7 @@ from .distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
 from .distributions.normal import Normal, fuse
 from .special import faddeeva
 
-# the function ``tls.tls`` is not re-exported: ``bingham_bayes.tls`` stays the module
+# ``bingham_bayes.tls`` is the module, callable as the TLS solver (see tls.py)
 from .tls import NonUniqueSolutionWarning, NoSolutionError, corrected_data, gtls, ls, nearest_pd
 
 # ``bingham_bayes.faddeeva`` is the public name of ``bingham_bayes.special.faddeeva``.

@@ -17,10 +17,15 @@ sample, the output last, shape ``(N, m + 1)``; the parameters :math:`\theta` (sh
 
 No-solution cases raise :class:`NoSolutionError` (a :class:`ValueError`); non-unique
 solutions warn with :class:`NonUniqueSolutionWarning`.
+
+The module is callable: ``bingham_bayes.tls(D)`` is ``bingham_bayes.tls.tls(D)`` (the
+issue's public name), while ``bingham_bayes.tls.gtls`` etc. stay module attributes.
 """
 
 from __future__ import annotations
 
+import sys
+import types
 import warnings
 
 import numpy as np
@@ -524,3 +529,13 @@ def corrected_data(D: ArrayLike, theta: ArrayLike, Sigma: ArrayLike | None = Non
         i = int(np.flatnonzero(s <= 0)[0])
         raise ValueError(f"t' Sigma t must be positive; it is {s[i]:.3g} (row {i}) at `theta`")
     return D - St * (r / s)[:, None]
+
+
+class _CallableModule(types.ModuleType):
+    """The module object, callable as :func:`tls` (``bingham_bayes.tls(D)`` is the solver)."""
+
+    def __call__(self, D: ArrayLike, **kwargs) -> np.ndarray:
+        return tls(D, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -423,3 +423,13 @@ def test_row_sigmas_validation():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         T.gtls(D, S)
+
+
+def test_public_names_tls_callable_module():
+    import bingham_bayes as bb
+
+    rng = np.random.default_rng(99)
+    D = rng.standard_normal((30, 3))
+    np.testing.assert_array_equal(bb.tls(D), T.tls(D))
+    np.testing.assert_array_equal(bb.gtls(D, np.eye(3)), T.gtls(D, np.eye(3)))
+    assert bb.tls.NoSolutionError is T.NoSolutionError
