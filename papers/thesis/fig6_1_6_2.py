@@ -127,6 +127,8 @@ def analyse_61(D: np.ndarray) -> dict:
             "laplace": _covers(lap, THETA_61),
             "vb": _covers(vb, THETA_61),
         },
+        "exact_misses": {"truth_below": bool(THETA_61 < exact["interval"][0]),
+                         "truth_above": bool(THETA_61 > exact["interval"][1])},
     }
     for name, q in (("laplace", lap), ("vb", vb)):
         out["kl"][name] = {
@@ -204,7 +206,9 @@ def run_61(output_dir: Path, *, quick: bool, map_fn) -> dict:
             "thesis": "not reported",
             "ours": [summary["coverage"]["exact"], summary["coverage"]["laplace"],
                      summary["coverage"]["vb"]],
-            "note": f"{reps} datasets, SE {summary['coverage_se']:.3f}",
+            "note": f"{reps} datasets, SE {summary['coverage_se']:.3f}; exact misses with the "
+            f"truth below / above the interval: {summary['exact_miss_rate']['truth_below']:.3f}"
+            f" / {summary['exact_miss_rate']['truth_above']:.3f} (nominal {(1 - PROB) / 2:.3f})",
         },
         {
             "quantity": "VB optimum vs independent Gauss-Hermite/Nelder-Mead (|d mean|, |d sd|)",
@@ -245,6 +249,8 @@ def _summarise_61(rows: list[dict]) -> dict:
             np.max([abs(r["log_z_grid"] - r["log_z_package"]) for r in rows])),
         "coverage": cov,
         "coverage_se": float(np.sqrt(PROB * (1 - PROB) / n)),
+        "exact_miss_rate": {side: float(np.mean([r["exact_misses"][side] for r in rows]))
+                            for side in ("truth_below", "truth_above")},
     }
 
 

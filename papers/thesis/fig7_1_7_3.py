@@ -15,9 +15,10 @@ Not stated in the thesis, reconstructed from its own numbers (README, Sec. 7.1):
   * noise: the posterior's noise variance 0.5 (with the powers above it reproduces
     the leading concentrations), but the simulated measurement noise is far smaller,
     variance 1e-3 on u_q and i_q. Only this reproduces both (7.5) and the small MAP
-    errors of (7.3): with simulated noise of variance 0.5 the MAP errors are 20-100
-    times larger, and the second PRGS concentration cannot fall below about 25 (the
-    finite-sample noise floor), whatever the hold.
+    errors of (7.3): with simulated noise of variance 0.5 the MAP errors are an order
+    of magnitude larger, and the second PRGS concentration stays well above 10 (the
+    finite-sample noise floor), whatever the hold (the "if the simulated noise were
+    0.5" rows of the table).
 
 So the thesis's posterior is over-dispersed (its noise variance is ~500 times the
 simulated one). We report it ("as in thesis") and the consistent posterior (noise
@@ -110,6 +111,9 @@ def _rep(seed, size: int) -> dict:
             "thesis_noise": analyse(D, NOISE_POST, rng, size),
             "consistent": analyse(D, NOISE_SIM, rng, size),
         }
+        # the alternative reading: simulated noise as large as the posterior's
+        D_big = simulate(inputs(kind, rng), rng, noise_var=NOISE_POST)[3]
+        out[kind]["simulated_noise_0.5"] = analyse(D_big, NOISE_POST, rng, size)
     # control: Gaussian levels with the PRBS's power and clock
     D = simulate(inputs("PRGS", rng, hold=PRBS_HOLD, scale=PRBS_AMP), rng)[3]
     out["PRGS_matched"] = {"consistent": analyse(D, NOISE_SIM, rng, size)}
@@ -183,13 +187,13 @@ def run(output_dir: Path, *, quick: bool, map_fn) -> dict:
     rows = map_fn(functools.partial(_rep, size=size), seeds(SEED + 1, reps), desc="Fig. 7.1-7.3")
     summary = {"reps": reps}
     for kind in ("PRBS", "PRGS"):
-        for cfg in ("thesis_noise", "consistent"):
+        for cfg in ("thesis_noise", "consistent", "simulated_noise_0.5"):
             lam = np.array([r[kind][cfg]["concentrations"] for r in rows])
             err = np.array([r[kind][cfg]["map"] - THETA for r in rows])
             summary[f"{kind}/{cfg}"] = {
                 "concentrations_mean": lam.mean(axis=0),
                 "concentrations_sd": lam.std(axis=0, ddof=1),
-                "map_rmse": np.sqrt((err**2).mean(axis=0)),
+                "map_median_abs_err": np.median(np.abs(err), axis=0),  # TLS: heavy tails
                 "coverage": np.mean([r[kind][cfg]["covers"] for r in rows], axis=0),
             }
     lam_m = np.array([r["PRGS_matched"]["consistent"]["concentrations"] for r in rows])
@@ -273,8 +277,8 @@ def _comparison(per: dict, summary: dict, more: dict, spread: dict) -> list[dict
         d = per[kind]
         rows += [
             {"quantity": f"{kind}: MAP [theta_4, theta_1] (7.3)", "thesis": THESIS["map"][kind],
-             "ours": d["map"], "note": f"rmse over reps "
-             f"{_fmt2(summary[f'{kind}/thesis_noise']['map_rmse'])}"},
+             "ours": d["map"], "note": "median |error| over reps "
+             f"{_fmt2(summary[f'{kind}/thesis_noise']['map_median_abs_err'])}"},
             {"quantity": f"{kind}: concentrations diag(l1, l2, 0) (7.5)",
              "thesis": THESIS["concentrations"][kind], "ours": d["concentrations"],
              "note": "mean over reps "
@@ -302,6 +306,17 @@ def _comparison(per: dict, summary: dict, more: dict, spread: dict) -> list[dict
             "quantity": f"{kind}: thesis's own consistency: -gamma_3[:2]/gamma_3[2] of (7.6) "
             "vs MAP (7.3)", "thesis": THESIS["map"][kind], "ours": -g[:2] / g[2],
             "note": "the thesis says they are identical; computed from its printed numbers",
+        })
+    for kind in ("PRGS", "PRBS"):
+        big, ours = summary[f"{kind}/simulated_noise_0.5"], summary[f"{kind}/thesis_noise"]
+        rows.append({
+            "quantity": f"{kind}: if the simulated noise were 0.5 too: median MAP |error| and mean "
+            "concentrations (vs ours above)", "thesis": [
+                *np.abs(np.subtract(THESIS["map"][kind], THETA)),
+                *THESIS["concentrations"][kind]],
+            "ours": [*big["map_median_abs_err"], *big["concentrations_mean"]],
+            "note": f"with simulated noise 1e-3: {_fmt2(ours['map_median_abs_err'])}, "
+            f"concentrations {_fmt2(ours['concentrations_mean'])}",
         })
     ctrl = summary["control_equal_power_and_hold"]
     rows += [
