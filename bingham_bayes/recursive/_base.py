@@ -53,6 +53,7 @@ the state unchanged.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -376,19 +377,21 @@ def information_step(
     FloatingPointError
         If the new state is not finite or ``R_new`` is not positive definite.
     """
-    dd = np.outer(d, d)
+    dd = d[:, None] * d[None, :]  # np.outer without its overhead
     if lam == 1.0 or forget_prior:
         R_new = lam * R + w * dd
         Pd = P @ d
         den = lam + w * float(d @ Pd)
-        P_new = (P - (w / den) * np.outer(Pd, Pd)) / lam
+        P_new = (P - (w / den) * (Pd[:, None] * Pd[None, :])) / lam
         P_new = 0.5 * (P_new + P_new.T)
-        ok = den > 0.0 and bool(np.all(np.diagonal(P_new) > 0.0)) and np.isfinite(P_new).all()
+        # a non-finite entry makes the sum non-finite (a finite sum can only overflow, which
+        # then merely triggers the exact recomputation below)
+        ok = den > 0.0 and float(np.diagonal(P_new).min()) > 0.0 and math.isfinite(P_new.sum())
         resynced = not ok
     else:
         R_new = lam * R + w * dd + (1.0 - lam) * Rp
         resynced = True
-    if not np.isfinite(R_new).all():
+    if not math.isfinite(R_new.sum()) and not np.isfinite(R_new).all():
         raise FloatingPointError("the information matrix overflowed; the state is unchanged")
     if resynced:
         try:
@@ -411,10 +414,11 @@ def theta_from_direction(z: np.ndarray) -> np.ndarray:
     FloatingPointError
         If :math:`z_{m+1} = 0` or the result is not finite.
     """
-    if z[-1] == 0.0:
+    last = float(z[-1])
+    if last == 0.0:
         raise FloatingPointError("the iterate has a zero last entry (no theta); state unchanged")
-    th = -z[:-1] / z[-1]
-    if not np.isfinite(th).all():
+    th = z[:-1] * (-1.0 / last)
+    if not math.isfinite(th.sum()):
         raise FloatingPointError("the new estimate is not finite; the state is unchanged")
     return th
 
@@ -452,7 +456,7 @@ def ratio_derivatives_1(
     tuple
         ``(f, grad, hess)`` with shapes ``()``, ``(m,)``, ``(m, m)`` (Hessian symmetrised).
     """
-    t = np.append(theta, -1.0)
+    t = extend1(theta)
     At = A @ t
     St = S @ t
     a = float(t @ At)
@@ -460,11 +464,19 @@ def ratio_derivatives_1(
     gA, gS = At[:-1], St[:-1]
     f = a / b
     grad = (2.0 / b) * gA - (2.0 * a / (b * b)) * gS
-    cross = np.outer(gA, gS)
+    cross = gA[:, None] * gS[None, :]
     hess = (
         (2.0 / b) * A[:-1, :-1]
         - (4.0 / (b * b)) * (cross + cross.T)
-        + (8.0 * a / b**3) * np.outer(gS, gS)
+        + (8.0 * a / b**3) * (gS[:, None] * gS[None, :])
         - (2.0 * a / (b * b)) * S[:-1, :-1]
     )
     return f, grad, 0.5 * (hess + hess.T)
+
+
+def extend1(theta: np.ndarray) -> np.ndarray:
+    """Return ``t = [theta; -1]`` for one ``theta`` of shape ``(m,)`` (fast path)."""
+    t = np.empty(theta.shape[0] + 1)
+    t[:-1] = theta
+    t[-1] = -1.0
+    return t

@@ -31,6 +31,7 @@ from ..distributions.normal import Normal
 from ._base import (
     RecursiveEstimator,
     as_bool,
+    extend1,
     information_step,
     normal_or_raise,
     ratio_derivatives_1,
@@ -186,7 +187,7 @@ class IILRTLS(RecursiveEstimator):
         R, P, resync = information_step(
             self._R, self._P, self._Rp, d, w, self._forgetting, self._forget_prior
         )
-        th = theta_from_direction(P @ np.append(self._theta, -1.0))
+        th = theta_from_direction(P @ extend1(self._theta))
         prec = self._laplace_precision(R, th)
         if not np.isfinite(prec).all():
             raise FloatingPointError("the Laplace precision is not finite; state unchanged")
@@ -315,7 +316,7 @@ class LRTLS(RecursiveEstimator):
         return float(-f + 0.5 * r @ Pr), Pr - g, self._prior_precision - h
 
     def _step(self, d: np.ndarray) -> None:
-        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * np.outer(d, d)
+        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * (d[:, None] * d[None, :])
         mu = self._theta
         J, g, H = self._objective(mu, Omega)
         damp, accepted = self._damping, 0
@@ -569,7 +570,7 @@ class VBRTLS(RecursiveEstimator):
         self._n_accepted = 0
 
     def _step(self, d: np.ndarray) -> None:
-        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * np.outer(d, d)
+        Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * (d[:, None] * d[None, :])
         mp, vp = self._prior_mean, self._prior_var
         z = np.array([self._theta[0], self._var])
         L, g, H = elbo_derivatives(z[0], z[1], Omega, mp, vp)

@@ -34,6 +34,7 @@ from ._base import (
     RecursiveEstimator,
     as_bool,
     as_prior_information,
+    extend1,
     information_step,
     normal_or_raise,
     ratio_derivatives_1,
@@ -97,7 +98,7 @@ class _InverseIteration(RecursiveEstimator):
         R, P, resync = information_step(
             self._R, self._P, self._Rp, d, 1.0, self._forgetting, self._forget_prior
         )
-        t = np.append(self._theta, -1.0)
+        t = extend1(self._theta)
         z = P @ (self._Sigma @ t)
         return R, P, theta_from_direction(z), resync
 
