@@ -152,7 +152,7 @@ def bingham_exact_vs_mh() -> list[dict]:
         v = b.sample((n,), rng=1, method=method)
         wall = time.perf_counter() - t0
         f = (v @ b.axes[:, 0]) ** 2  # a bounded statistic
-        ess = n if method == "rejection" else float(az.ess(f[None, :]))
+        ess = n if method == "rejection" else np.asarray(az.ess(f[None, :])).item()
         distinct = int(np.unique(v[:, 0]).size)
         rows.append(
             dict(

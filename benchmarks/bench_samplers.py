@@ -108,10 +108,10 @@ print(json.dumps({"wall_s": wall, "emcee": emcee.__version__,
 
 def _summaries(draws: np.ndarray, target: str) -> dict:
     """Min bulk ESS and the x1-mean error in MCSE units for draws (chain, draw, 2)."""
-    ess = [float(az.ess(draws[:, :, i], method="bulk")) for i in range(draws.shape[2])]
+    ess = [np.asarray(az.ess(draws[:, :, i], method="bulk")).item() for i in range(draws.shape[2])]
     mean = EXACT[target][0]
     x1 = draws[:, :, 1]
-    z = (float(x1.mean()) - mean[1]) / float(az.mcse(x1, method="mean"))
+    z = (float(x1.mean()) - mean[1]) / np.asarray(az.mcse(x1, method="mean")).item()
     return {"ess_bulk_min": min(ess), "x1_mean_error_mcse": z}
 
 

@@ -264,7 +264,7 @@ def test_rejection_and_mh_agree():
     for i in range(3):
         f_ex = (exact @ b.axes[:, i]) ** 2
         f_mh = (chain @ b.axes[:, i]) ** 2
-        ess = float(az.ess(f_mh[None, :]))
+        ess = np.asarray(az.ess(f_mh[None, :])).item()
         se = math.sqrt(f_ex.var() / f_ex.size + f_mh.var() / ess)
         assert abs(f_ex.mean() - f_mh.mean()) < 5 * se
 

@@ -28,11 +28,11 @@ ALPHA = 1e-3
 def assert_mc_close(draws: np.ndarray, expected: float, *, n_se: float = N_SE) -> None:
     """Assert the mean of MCMC ``draws`` (chain, draw) is within ``n_se`` MCSE of ``expected``."""
     draws = np.asarray(draws, dtype=float)
-    se = float(az.mcse(draws, method="mean"))
+    se = np.asarray(az.mcse(draws, method="mean")).item()
     est = float(draws.mean())
     assert abs(est - expected) <= n_se * se, (
         f"estimate {est:.5g} vs exact {expected:.5g}: {abs(est - expected) / se:.2f} MCSE "
-        f"(MCSE {se:.3g}, ESS {float(az.ess(draws)):.0f})"
+        f"(MCSE {se:.3g}, ESS {np.asarray(az.ess(draws)).item():.0f})"
     )
 
 
