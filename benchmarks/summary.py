@@ -1,0 +1,226 @@
+"""Render the headline table of every benchmark from its JSON into benchmarks/README.md.
+
+Each row: the benchmark, its peer, the headline ratio(s) (ours vs peer in the same run),
+when and where it ran, and the command. Numbers come only from
+``benchmarks/results/*.json``; a missing file is listed as "not run".
+
+Usage::
+
+    python benchmarks/summary.py            # rewrite the block in benchmarks/README.md
+    python benchmarks/summary.py --print    # print it only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+START, END = "<!-- summary:start -->", "<!-- summary:end -->"
+
+
+def _load(name):
+    p = RESULTS / f"{name}.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _rng(vals, fmt="{:.3g}"):
+    vals = [v for v in vals if v is not None]
+    if not vals:
+        return "-"
+    lo, hi = min(vals), max(vals)
+    return fmt.format(lo) if lo == hi else f"{fmt.format(lo)}-{fmt.format(hi)}"
+
+
+def row_bingham(d):
+    h = d["summary"]["headline"]
+    ratio = _rng(h["normalizer_time_ratio_where_peer_works"])
+    samp = _rng(h["sampling_throughput_ratio_rejection_over_peer"])
+    return (
+        "bench_bingham",
+        f"pyrecest {d['meta'].get('pyrecest', '')}",
+        f"log c time ours/peer {ratio} where the peer works; peer fails in "
+        f"{len(h['peer_failures'])} of 12 cases; exact distinct samples/s ours/peer {samp}",
+        f"{d['meta']['date_utc']}, {d['meta']['cpu_model']}, {d['meta']['nproc']} cores",
+        d["meta"].get("command", "bash benchmarks/run.sh"),
+    )
+
+
+def row_faddeeva(d):
+    t = d["timings_by_torch_threads"]
+    return (
+        "bench_faddeeva",
+        "scipy.special.wofz",
+        "points/s Weideman(torch, 1 thread)/scipy "
+        f"{t['wofz']['1']['throughput_ratio_weideman_over_scipy']:.2f}; "
+        f"max rel. error {d['accuracy']['max_rel_err_test_grid']:.1e}",
+        f"{d['date_utc']}, {d['machine'].get('processor') or 'x86_64'}",
+        "PYTHONPATH=. .venv/bin/python benchmarks/bench_faddeeva.py",
+    )
+
+
+def row_vb(d):
+    rows = d["rows"]
+    cf = {r["method"]: r for r in rows if r["m"] == 1}
+    m4 = {r["method"]: r for r in rows if r["m"] == 4}
+    return (
+        "bench_vb",
+        "Laplace (same run)",
+        f"m=1 closed-form VB {cf['closed-form']['seconds'] * 1e3:.1f} ms, cubature/closed "
+        f"{cf['cubature']['seconds'] / cf['closed-form']['seconds']:.1f}x; KL(q||p) VB "
+        f"{cf['closed-form']['kl']:.3g} vs Laplace {cf['laplace']['kl']:.3g}; m=4 KL VB "
+        f"{m4['cubature']['kl']:.3g} vs Laplace {m4['laplace']['kl']:.3g}",
+        f"{d['meta']['date']}, {d['meta']['machine']}",
+        d["meta"]["command"],
+    )
+
+
+def row_mcmc(d):
+    parts = []
+    for r in d["normal_prior"]:
+        nuts = r["pymc_nuts"].get("ess_per_s")
+        if nuts:
+            parts.append(
+                f"m={r['m']}: ESS/s independence/NUTS "
+                f"{r['independence']['ess_per_s'] / nuts:.2f}, "
+                f"RWM/NUTS {r['rwm']['ess_per_s'] / nuts:.2f}"
+            )
+    b = {e["method"]: e for e in d["bingham"]}
+    parts.append(f"Bingham exact/MH ESS/s {b['rejection']['ess_per_s'] / b['mh']['ess_per_s']:.2f}")
+    return ("bench_mcmc", "PyMC NUTS", "; ".join(parts), d["meta"]["date"], d["meta"]["command"])
+
+
+def row_samplers(d):
+    res = d["results"]
+    parts = []
+    for tgt in sorted({r["target"] for r in res}):
+        by = {r["sampler"].split()[0]: r for r in res if r["target"] == tgt}
+        if "emcee" in by:
+            peer = by["emcee"]["ess_per_s"]
+            parts.append(
+                f"{tgt}: ESS/s RWM/emcee {by['rwm']['ess_per_s'] / peer:.1f}, "
+                f"independence/emcee {by['independence']['ess_per_s'] / peer:.1f}"
+            )
+    return (
+        "bench_samplers",
+        f"emcee ({d['peer'].get('status', '')})",
+        "; ".join(parts) or "-",
+        f"{d['machine'].get('processor') or 'x86_64'}",
+        "SAMPLERS_PEER_PYTHON=... .venv/bin/python benchmarks/bench_samplers.py",
+    )
+
+
+def row_bgtls(d):
+    s = d["slopes"]
+    h = d.get("hetero", {}).get("rows", [])
+    ratio = _rng([r["ours_s"] / r["odrpack_s"] for r in h], "{:.2f}")
+    agree = _rng([r["beta_rel_diff"] for r in h], "{:.0e}")
+    return (
+        "bench_bgtls",
+        "odrpack (heteroscedastic)",
+        f"time ~ N^{s['gtls_batch_m2']:.2f} (batch), N^{s['stream_m2']:.2f} (stream); "
+        f"per-row Sigma time ours/odrpack {ratio}, estimates agree to {agree}",
+        f"{d['meta']['date']}, {d['meta']['machine']}",
+        "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_bgtls.py",
+    )
+
+
+def row_compare(d):
+    parts = [
+        f"{r['posterior']} m={r['m']}: {r['kernel']} {r['ess_per_s']:.0f} ESS/s" for r in d["mcmc"]
+    ]
+    return (
+        "bench_compare",
+        "kernels against each other",
+        "; ".join(parts),
+        d["machine"].get("processor") or "x86_64",
+        ".venv/bin/python benchmarks/bench_compare.py",
+    )
+
+
+def row_recursive(d):
+    tr = d["trajectory"]
+    ratio = _rng([t["ratio_trajectory_vs_brgtls_loop"] for t in tr], "{:.1f}")
+    upd = {}
+    for u in d["updates"]:
+        upd.setdefault(u["algorithm"], []).append(u["us_per_sample_update"])
+    per = ", ".join(f"{k} {_rng(v, '{:.0f}')}" for k, v in upd.items())
+    return (
+        "bench_recursive",
+        "per-sample loop (same run)",
+        f"trajectory/B-RGTLS-loop throughput {ratio}; us per update: {per}",
+        f"{d['date']}, {d.get('processor') or d['machine']}",
+        d["command"],
+    )
+
+
+def row_pmlsm(d):
+    keys = [k for k in d if isinstance(d[k], (int, float, str))]
+    return (
+        "bench_pmlsm",
+        "numpy reference (same run)",
+        ", ".join(
+            f"{k}={d[k]:.3g}" if isinstance(d[k], float) else f"{k}={d[k]}" for k in keys[:6]
+        ),
+        str(d.get("date", "")),
+        str(d.get("command", ".venv/bin/python benchmarks/bench_pmlsm.py")),
+    )
+
+
+ROWS = [
+    ("bench_bingham", row_bingham),
+    ("bench_faddeeva", row_faddeeva),
+    ("bench_vb", row_vb),
+    ("bench_mcmc", row_mcmc),
+    ("bench_samplers", row_samplers),
+    ("bench_bgtls", row_bgtls),
+    ("bench_compare", row_compare),
+    ("bench_recursive", row_recursive),
+    ("bench_pmlsm", row_pmlsm),
+]
+
+
+def render() -> str:
+    out = [
+        "| benchmark | peer | headline (ours vs peer, same run) | when / machine | command |",
+        "|---|---|---|---|---|",
+    ]
+    for name, fn in ROWS:
+        d = _load(name)
+        if d is None:
+            out.append(f"| {name} | - | not run | - | - |")
+            continue
+        try:
+            cells = fn(d)
+        except (KeyError, TypeError, ZeroDivisionError, IndexError) as exc:
+            cells = (name, "-", f"JSON not understood ({exc!r})", "-", "-")
+        out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--print", action="store_true")
+    args = ap.parse_args()
+    table = render()
+    if args.print:
+        print(table)
+        return
+    readme = HERE / "README.md"
+    text = readme.read_text()
+    block = f"{START}\n{table}\n{END}"
+    if START in text:
+        pre, rest = text.split(START, 1)
+        post = rest.split(END, 1)[1]
+        text = pre + block + post
+    else:
+        head, sep, tail = text.partition("\n## ")
+        text = head + "\n## Summary\n\n" + block + "\n" + sep + tail
+    readme.write_text(text)
+    print(table)
+
+
+if __name__ == "__main__":
+    main()
