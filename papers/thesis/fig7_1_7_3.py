@@ -120,9 +120,10 @@ def _rep(seed, size: int) -> dict:
     return out
 
 
-def thesis_implied_sd(kind: str, our_axes: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Posterior sd of theta implied by (7.5)/(7.6): the thesis's concentrations and mean
-    axis, with the two other axes taken from our posterior (made orthogonal to it)."""
+def thesis_implied_scale(kind: str, our_axes: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Posterior scale of theta (:func:`scale`) implied by (7.5)/(7.6): the thesis's
+    concentrations and mean axis, with the two other axes taken from our posterior (made
+    orthogonal to it)."""
     g3 = np.array(THESIS["mean_axis"][kind])
     g3 = g3 / np.linalg.norm(g3)
     g = [a - (a @ g3) * g3 for a in (our_axes[:, 0], our_axes[:, 1])]
@@ -132,8 +133,14 @@ def thesis_implied_sd(kind: str, our_axes: np.ndarray, rng: np.random.Generator)
     lam1, lam2 = THESIS["concentrations"][kind]
     A = -(lam1 * np.outer(g1, g1) + lam2 * np.outer(g2, g2))
     v = Bingham(A).sample((40_000,), rng=rng)
-    theta = -v[:, :2] / v[:, 2:]
-    return theta.std(axis=0)
+    return scale(-v[:, :2] / v[:, 2:])
+
+
+def scale(theta: np.ndarray) -> np.ndarray:
+    """Half-width of the central 68.3 % interval of each column (the B-TLS theta
+    density has Cauchy-type tails: no finite variance, so no sample sd)."""
+    lo, hi = np.percentile(theta, [15.865, 84.135], axis=0)
+    return 0.5 * (hi - lo)
 
 
 def step_response(theta: np.ndarray, n: int = 15) -> np.ndarray:
@@ -166,9 +173,9 @@ def run(output_dir: Path, *, quick: bool, map_fn) -> dict:
             "concentrations": thesis_concentrations(p),
             "concentrations_consistent": thesis_concentrations(c),
             "mean_axis": mean_axis(p),
-            "posterior_sd": p.sample((40_000,), rng=rng).std(axis=0),
-            "posterior_sd_consistent": c.sample((40_000,), rng=rng).std(axis=0),
-            "thesis_implied_sd": thesis_implied_sd(kind, p.axes, rng),
+            "posterior_scale": scale(p.sample((40_000,), rng=rng)),
+            "posterior_scale_consistent": scale(c.sample((40_000,), rng=rng)),
+            "thesis_implied_scale": thesis_implied_scale(kind, p.axes, rng),
             # Lemma-5 Laplace (no Jacobian) against the exactly normalised posterior
             "kl_laplace_exact": kl(p.laplace(jacobian=False), ground_truth(p)).value,
             "kl_laplace_exact_consistent": kl(c.laplace(jacobian=False), ground_truth(c)).value,
@@ -275,6 +282,7 @@ def _comparison(per: dict, summary: dict, more: dict, spread: dict) -> list[dict
     rows = []
     for kind in ("PRGS", "PRBS"):
         d = per[kind]
+        rel = np.abs(np.subtract(THESIS["map"][kind], THETA)) / d["thesis_implied_scale"]
         rows += [
             {"quantity": f"{kind}: MAP [theta_4, theta_1] (7.3)", "thesis": THESIS["map"][kind],
              "ours": d["map"], "note": "median |error| over reps "
@@ -286,11 +294,12 @@ def _comparison(per: dict, summary: dict, more: dict, spread: dict) -> list[dict
              "hold/levels/noise inferred from these"},
             {"quantity": f"{kind}: mean axis gamma_3 (7.6)", "thesis": THESIS["mean_axis"][kind],
              "ours": d["mean_axis"], "note": ""},
-            {"quantity": f"{kind}: posterior sd of theta, thesis-implied / ours (noise 0.5) "
-             "/ ours (consistent)", "thesis": d["thesis_implied_sd"],
-             "ours": [*d["posterior_sd"], *d["posterior_sd_consistent"]],
-             "note": "MAP error / thesis-implied sd = "
-             f"{_fmt2(np.abs(np.subtract(THESIS['map'][kind], THETA)) / d['thesis_implied_sd'])}"},
+            {"quantity": f"{kind}: posterior scale of theta (half central 68% interval), "
+             "thesis-implied / ours (noise 0.5) / ours (consistent)",
+             "thesis": d["thesis_implied_scale"],
+             "ours": [*d["posterior_scale"], *d["posterior_scale_consistent"]],
+             "note": "thesis MAP error / thesis-implied scale = "
+             f"{_fmt2(rel)}"},
             {"quantity": f"{kind}: KL(Laplace || exact), noise 0.5 / consistent",
              "thesis": "not reported",
              "ours": [d["kl_laplace_exact"], d["kl_laplace_exact_consistent"]], "note": ""},

@@ -116,7 +116,7 @@ def test_fig7_1_7_3_prbs_more_concentrated_than_prgs(out):
         norm = math.sqrt(sum(v * v for v in t))
         assert ds["mean_axis"] == pytest.approx([v / norm for v in t], abs=0.02)
         # the consistent posterior is narrower: noise variance 1e-3 instead of 0.5
-        assert all(a < b for a, b in zip(ds["posterior_sd_consistent"], ds["posterior_sd"],
+        assert all(a < b for a, b in zip(ds["posterior_scale_consistent"], ds["posterior_scale"],
                                          strict=True))
 
 
@@ -213,3 +213,20 @@ def test_a_failing_figure_does_not_stop_the_others(tmp_path, monkeypatch):
     data = json.loads((tmp_path / "fig1_2.json").read_text())
     assert data["value"] == 3 and data["figure"] == "1.2"
     assert not (tmp_path / "fig1_1.json").exists()
+
+
+def test_adapter_for_a_module_with_a_single_run(tmp_path):
+    import types
+
+    calls = []
+
+    def run(output_dir, quick=False):  # another entry point: no map_fn, no FIGURES
+        calls.append((output_dir, quick))
+        return 42
+
+    module = types.SimpleNamespace(FIGURE="9.1", run=run)
+    figures = _runner._adapt("other", module)
+    assert list(figures) == ["9.1"]
+    assert figures["9.1"](tmp_path, quick=True, map_fn=None) == {"result": 42}
+    assert calls == [(tmp_path, True)]
+    assert _runner._adapt("nothing", types.SimpleNamespace()) == {}
