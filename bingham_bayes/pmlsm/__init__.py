@@ -11,9 +11,20 @@ Modules
 - :mod:`.synthesis` -- :func:`synthesize` (``D1``, ``D2``), exact moments
   :func:`row_moments` and time-invariant :func:`synthesized_covariance`;
 - :mod:`.io` -- CSV (+ sidecar JSON) and NPZ records;
-- :mod:`.validate` -- ATO speed (7.29), :func:`simulate_currents`, MSE (7.30).
+- :mod:`.validate` -- ATO speed (7.29), :func:`simulate_currents`, MSE (7.30);
+- :mod:`.identify` -- :class:`PMLSMRGTLS` (Algorithm 6, streaming; numba kernel in
+  :mod:`._kernel`), :func:`identify` (a whole record), :func:`sandwich_posterior`.
 """
 
+from .identify import (
+    PMLSMRGTLS,
+    IdentificationResult,
+    identify,
+    plot_surrogates,
+    plot_trajectory,
+    sandwich_posterior,
+    table_7_1_prior,
+)
 from .io import read_csv, read_npz, sidecar_path, write_csv, write_npz
 from .model import (
     CHANNELS,
@@ -88,4 +99,11 @@ __all__ = [
     "sidecar_path",
     "write_csv",
     "write_npz",
+    "PMLSMRGTLS",
+    "IdentificationResult",
+    "identify",
+    "sandwich_posterior",
+    "table_7_1_prior",
+    "plot_trajectory",
+    "plot_surrogates",
 ]
