@@ -97,9 +97,10 @@ def _progress_bar(total: int, enabled: bool):
     return cb, bar.close
 
 
-def _print_table(summary: dict, truth: np.ndarray | None, file=sys.stdout) -> None:
+def _print_table(summary: dict, truth: np.ndarray | None, file=None) -> None:
     from .pmlsm.synthesis import THETA_NAMES
 
+    file = sys.stdout if file is None else file
     units = {"L_d": ("uH", 1e6), "L_q": ("uH", 1e6), "R": ("mOhm", 1e3), "Psi_PM": ("mWb", 1e3)}
     head = f"{'':7s}{'truth':>9s} {'MAP':>9s} {'sd':>8s} {'95% interval':>21s}"
     head += f"  {'joint MAP':>9s} {'sd':>8s} {'95% interval':>21s}" if "joint_sd" in summary[
@@ -129,7 +130,7 @@ def _print_table(summary: dict, truth: np.ndarray | None, file=sys.stdout) -> No
 def _run_identification(rec, *, prior, forgetting, form, output: Path, plots: bool,
                         validate: bool, split: float, progress: bool, record_every: int,
                         joint: bool, source: str) -> dict:  # fmt: skip
-    from .pmlsm import identify as ident
+    from .pmlsm.identify import identify, plot_surrogates, plot_trajectory, summarize
     from .pmlsm.validate import validate as validate_theta
 
     n = len(rec)
@@ -145,12 +146,12 @@ def _run_identification(rec, *, prior, forgetting, form, output: Path, plots: bo
     cb, close = _progress_bar(len(rec_id), progress)
     t0 = time.perf_counter()
     try:
-        res = ident.identify(rec_id, prior=prior, forgetting=forgetting, form=form,
+        res = identify(rec_id, prior=prior, forgetting=forgetting, form=form,
                              record_every=record_every, joint=joint, progress=cb)  # fmt: skip
     finally:
         close()
     wall = time.perf_counter() - t0
-    summary: dict = ident._summary(res.posterior, res.joint)
+    summary: dict = summarize(res.posterior, res.joint)
     truth = None if rec.params is None else rec.params.theta
     out: dict = {**summary}
     out["prior"] = {"mean": prior.mean.tolist(), "cov": prior.cov.tolist()}
@@ -187,10 +188,10 @@ def _run_identification(rec, *, prior, forgetting, form, output: Path, plots: bo
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig = ident.plot_trajectory(res, truth=truth)
+        fig = plot_trajectory(res, truth=truth)
         fig.savefig(output / "trajectory.png", dpi=110)
         plt.close(fig)
-        fig = ident.plot_surrogates(res, truth=truth)
+        fig = plot_surrogates(res, truth=truth)
         fig.savefig(output / "surrogates.png", dpi=110)
         plt.close(fig)
         files += ["trajectory.png", "surrogates.png"]

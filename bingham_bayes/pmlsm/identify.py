@@ -69,6 +69,7 @@ __all__ = [
     "sandwich_posterior",
     "table_7_1_prior",
     "BACKENDS",
+    "summarize",
     "plot_trajectory",
     "plot_surrogates",
 ]
@@ -885,10 +886,24 @@ class IdentificationResult:
             ``L_d, L_q, R, Psi_PM``; with ``joint``, also ``"joint_sd"`` and
             ``"joint_interval95"``.
         """
-        return _summary(self.posterior, self.joint)
+        return summarize(self.posterior, self.joint)
 
 
-def _summary(post: Normal, joint: Normal | None = None) -> dict[str, dict[str, Any]]:
+def summarize(post: Normal, joint: Normal | None = None) -> dict[str, dict[str, Any]]:
+    """Per-parameter ``map``, ``sd``, ``interval95`` of a posterior (and a joint one).
+
+    Parameters
+    ----------
+    post : Normal
+        Posterior over ``[L_d, L_q, R, Psi_PM]``.
+    joint : Normal, optional
+        A second posterior reported as ``joint_map``, ``joint_sd``, ``joint_interval95``.
+
+    Returns
+    -------
+    dict
+        ``{name: {"map", "sd", "interval95", ...}}`` in SI units.
+    """
     lo, hi = post.interval(0.95)
     out = {}
     for j, name in enumerate(THETA_NAMES):
