@@ -208,7 +208,9 @@ def run_61(output_dir: Path, *, quick: bool, map_fn) -> dict:
                      summary["coverage"]["vb"]],
             "note": f"{reps} datasets, SE {summary['coverage_se']:.3f}; exact misses with the "
             f"truth below / above the interval: {summary['exact_miss_rate']['truth_below']:.3f}"
-            f" / {summary['exact_miss_rate']['truth_above']:.3f} (nominal {(1 - PROB) / 2:.3f})",
+            f" / {summary['exact_miss_rate']['truth_above']:.3f} (nominal {(1 - PROB) / 2:.3f}); "
+            f"skewness: posterior {summary['mean_posterior_skewness']:.2f} (mean), sampling "
+            f"distribution of the mode {summary['sampling_skewness_of_mode']:.2f}",
         },
         {
             "quantity": "VB optimum vs independent Gauss-Hermite/Nelder-Mead (|d mean|, |d sd|)",
@@ -251,7 +253,17 @@ def _summarise_61(rows: list[dict]) -> dict:
         "coverage_se": float(np.sqrt(PROB * (1 - PROB) / n)),
         "exact_miss_rate": {side: float(np.mean([r["exact_misses"][side] for r in rows]))
                             for side in ("truth_below", "truth_above")},
+        # skewness of the posterior (mean over datasets) and the sampling skewness of
+        # the posterior mode over datasets (both recorded; see README on coverage)
+        "mean_posterior_skewness": float(np.mean([r["exact"]["skewness"] for r in rows])),
+        "sampling_skewness_of_mode": float(_skew([r["laplace"]["mean"] for r in rows])),
     }
+
+
+def _skew(x) -> float:
+    x = np.asarray(x, dtype=float)
+    d = x - x.mean()
+    return float(np.mean(d**3) / np.mean(d**2) ** 1.5)
 
 
 # ------------------------------------------------------------------ Fig. 6.2

@@ -69,11 +69,19 @@ def inputs(kind: str, rng: np.random.Generator, *, hold: int | None = None,
     raise ValueError(f"`kind` must be 'PRBS' or 'PRGS'; got {kind!r}")
 
 
-def simulate(u: np.ndarray, rng: np.random.Generator, noise_var: float = NOISE_SIM):
-    """Clean current, measured signals and the data matrix ``[u(k), i(k), i(k+1)]``."""
+def simulate(u: np.ndarray, rng: np.random.Generator, noise_var: float = NOISE_SIM,
+             independent_rows: bool = False):
+    """Clean current, measured signals and the data matrix ``[u(k), i(k), i(k+1)]``.
+
+    ``independent_rows``: fresh noise on every entry of ``D`` (a control: the measured
+    ``i(k+1)`` of row k is then not the ``i(k)`` of row k + 1).
+    """
     th4, th1 = THETA
     i = lfilter([0.0, th4], [1.0, -th1], u)  # i(k+1) = th1 i(k) + th4 u(k), i(0) = 0
     s = np.sqrt(noise_var)
+    if independent_rows:
+        D = np.c_[u[:-1], i[:-1], i[1:]] + s * rng.standard_normal((len(u) - 1, 3))
+        return i, None, None, D
     u_m = u + s * rng.standard_normal(u.shape)
     i_m = i + s * rng.standard_normal(i.shape)
     D = np.c_[u_m[:-1], i_m[:-1], i_m[1:]]
@@ -111,6 +119,8 @@ def _rep(seed, size: int) -> dict:
             "thesis_noise": analyse(D, NOISE_POST, rng, size),
             "consistent": analyse(D, NOISE_SIM, rng, size),
         }
+        D_ind = simulate(inputs(kind, rng), rng, independent_rows=True)[3]
+        out[kind]["consistent_independent_rows"] = analyse(D_ind, NOISE_SIM, rng, size)
         # the alternative reading: simulated noise as large as the posterior's
         D_big = simulate(inputs(kind, rng), rng, noise_var=NOISE_POST)[3]
         out[kind]["simulated_noise_0.5"] = analyse(D_big, NOISE_POST, rng, size)
@@ -194,7 +204,8 @@ def run(output_dir: Path, *, quick: bool, map_fn) -> dict:
     rows = map_fn(functools.partial(_rep, size=size), seeds(SEED + 1, reps), desc="Fig. 7.1-7.3")
     summary = {"reps": reps}
     for kind in ("PRBS", "PRGS"):
-        for cfg in ("thesis_noise", "consistent", "simulated_noise_0.5"):
+        for cfg in ("thesis_noise", "consistent", "consistent_independent_rows",
+                    "simulated_noise_0.5"):
             lam = np.array([r[kind][cfg]["concentrations"] for r in rows])
             err = np.array([r[kind][cfg]["map"] - THETA for r in rows])
             summary[f"{kind}/{cfg}"] = {
@@ -307,7 +318,9 @@ def _comparison(per: dict, summary: dict, more: dict, spread: dict) -> list[dict
              "thesis": "not reported",
              "ours": [*summary[f"{kind}/thesis_noise"]["coverage"],
                       *summary[f"{kind}/consistent"]["coverage"]],
-             "note": f"{summary['reps']} reps, SE {summary['coverage_se']:.3f}"},
+             "note": f"{summary['reps']} reps, SE {summary['coverage_se']:.3f}; control with "
+             "independent noise on every entry of D (consistent): "
+             f"{_fmt2(summary[f'{kind}/consistent_independent_rows']['coverage'])}"},
         ]
     for kind in ("PRGS", "PRBS"):
         g = np.array(THESIS["mean_axis"][kind])
