@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -111,7 +111,7 @@ class RecursiveEstimator:
         """Normal approximation of the posterior, or ``None`` where the algorithm gives none."""
         return None
 
-    def update(self, d: ArrayLike) -> RecursiveEstimator:
+    def update(self, d: ArrayLike) -> Self:
         """Absorb one sample.
 
         Parameters
@@ -138,7 +138,7 @@ class RecursiveEstimator:
         self._step(d)
         return self
 
-    def update_many(self, D: ArrayLike) -> RecursiveEstimator:
+    def update_many(self, D: ArrayLike) -> Self:
         """Absorb a block of samples in order, atomically.
 
         Parameters
@@ -213,7 +213,7 @@ class RecursiveEstimator:
         return out
 
     @classmethod
-    def from_state_dict(cls, state: Mapping[str, Any]) -> RecursiveEstimator:
+    def from_state_dict(cls, state: Mapping[str, Any]) -> Self:
         """Restore an estimator from :meth:`state_dict`.
 
         Parameters

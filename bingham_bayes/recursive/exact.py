@@ -11,7 +11,9 @@ with :math:`c_k = \lambda^k` (prior forgotten, as
 :meth:`~bingham_bayes.distributions.bgtls.BGTLSPosterior.from_data`) or 1 (prior kept,
 the default of the recursive estimators). :math:`G_k` is a first-order linear filter
 over the outer products, run along ``k`` by :func:`scipy.signal.lfilter` (no
-:math:`\lambda^{-k}` scaling, so nothing overflows) in chunks that bound the memory.
+:math:`\lambda^{-k}` scaling, so nothing overflows) in chunks of 16384 rows, the filter
+state carried across chunks; every later step also works chunk by chunk, so the
+temporaries are bounded by the chunk size and the memory is that of the outputs.
 The MAP is the GTLS solution of the pencil :math:`(-2\Omega(k), \Sigma)`, solved for
 all ``k`` at once: :math:`\Sigma` is fixed, so its eigendecomposition, the exact
 elimination of its null space (as :func:`bingham_bayes._linalg.min_generalized_eig`) and
@@ -86,10 +88,13 @@ class Trajectory:
         return Normal(th, C)
 
 
-def _gram_filter(D: np.ndarray, lam: float) -> np.ndarray:
-    """``G_k = lam G_{k-1} + d_k d_k'`` for all k, shape ``(N, n, n)``."""
+def _gram_chunks(D: np.ndarray, lam: float):
+    """Yield ``(start, G)`` with ``G_k = lam G_{k-1} + d_k d_k'`` for one chunk of rows.
+
+    ``G`` has shape ``(chunk, n, n)``; the filter state is carried across chunks, so the
+    memory is bounded by the chunk size, not by ``N``.
+    """
     N, n = D.shape
-    out = np.empty((N, n, n))
     zi = np.zeros((1, n * n))
     prev = np.zeros(n * n)
     for s in range(0, N, _CHUNK):
@@ -100,8 +105,8 @@ def _gram_filter(D: np.ndarray, lam: float) -> np.ndarray:
         else:
             G, zi = signal.lfilter([1.0], [1.0, -lam], outer, axis=0, zi=zi)
         prev = G[-1]
-        out[s : s + blk.shape[0]] = G.reshape(-1, n, n)
-    return 0.5 * (out + np.swapaxes(out, 1, 2))
+        G = G.reshape(-1, n, n)
+        yield s, 0.5 * (G + np.swapaxes(G, 1, 2))
 
 
 def _batched_gtls(C: np.ndarray, S: np.ndarray, rtol: float) -> np.ndarray:
@@ -201,30 +206,36 @@ def trajectory(
     _check_t_sigma(S)
     lam = _validate.as_forgetting(forgetting)
     forget_prior = as_bool(forget_prior, "forget_prior")
-    G = _gram_filter(D, lam)
-    Omega = -0.5 * G
+    Phi = None
     if prior is not None:
         Phi = _validate.as_finite_array(prior, "prior")
         if Phi.shape != (n, n):
             raise ValueError(f"`prior` must have shape ({n}, {n}); got {Phi.shape}")
         Phi = -_validate.as_psd_matrix(-Phi, "-prior (Phi_p must be negative semi-definite)")
-        ck = lam ** np.arange(1, N + 1, dtype=np.float64) if forget_prior else np.ones(N)
-        Omega = Omega + ck[:, None, None] * Phi
-    theta = _batched_gtls(-2.0 * Omega, S, rtol)
-    if prior is None:
-        theta[: n - 2] = np.nan  # fewer rows than parameters (as BGTLSPosterior.from_data)
-    ok = np.isfinite(theta).all(axis=1)
     m = n - 1
+    theta = np.full((N, m), np.nan)
     prec = np.full((N, m, m), np.nan)
     cov = np.full((N, m, m), np.nan)
-    if ok.any():
-        h = _linalg.ratio_derivatives(theta[ok], Omega[ok], S)[2]
+    for s, G in _gram_chunks(D, lam):
+        rows = slice(s, s + G.shape[0])
+        Omega = -0.5 * G
+        if Phi is not None:
+            k = np.arange(s + 1, s + G.shape[0] + 1, dtype=np.float64)
+            ck = lam**k if forget_prior else np.ones_like(k)
+            Omega = Omega + ck[:, None, None] * Phi
+        th = _batched_gtls(-2.0 * Omega, S, rtol)
+        if Phi is None and s < n - 2:
+            th[: n - 2 - s] = np.nan  # fewer rows than parameters (as BGTLSPosterior.from_data)
+        theta[rows] = th
+        ok = np.isfinite(th).all(axis=1)
+        if not ok.any():
+            continue
+        h = _linalg.ratio_derivatives(th[ok], Omega[ok], S)[2]
         P = -0.5 * (h + np.swapaxes(h, 1, 2))
-        prec[ok] = P
-        ev = np.linalg.eigvalsh(P)
-        pd = ev[:, 0] > 0
-        idx = np.flatnonzero(ok)[pd]
-        if idx.size:
+        idx = s + np.flatnonzero(ok)
+        prec[idx] = P
+        pd = np.linalg.eigvalsh(P)[:, 0] > 0
+        if pd.any():
             C = np.linalg.inv(P[pd])
-            cov[idx] = 0.5 * (C + np.swapaxes(C, 1, 2))
+            cov[idx[pd]] = 0.5 * (C + np.swapaxes(C, 1, 2))
     return Trajectory(theta, prec, cov)

@@ -70,8 +70,18 @@ def test_chunked_filter_equals_one_chunk(monkeypatch):
     np.testing.assert_allclose(tr.theta, ref.theta, rtol=1e-12)
     np.testing.assert_allclose(tr.cov, ref.cov, rtol=1e-10)
     tr1 = trajectory(D, S)
+    D3, S3 = _data(m=3, N=30, seed=5)
+    monkeypatch.setattr(trajectory_module, "_CHUNK", 1)  # underdetermined rows span chunks
+    tr3 = trajectory(D3, S3, forgetting=0.9, prior=-0.1 * np.eye(4), forget_prior=True)
+    tr3_flat = trajectory(D3, S3)
     monkeypatch.setattr(trajectory_module, "_CHUNK", 1 << 14)
     np.testing.assert_allclose(tr1.theta, trajectory(D, S).theta, rtol=1e-12)
+    ref3 = trajectory(D3, S3, forgetting=0.9, prior=-0.1 * np.eye(4), forget_prior=True)
+    np.testing.assert_allclose(tr3.theta, ref3.theta, rtol=1e-12)
+    np.testing.assert_allclose(tr3.cov, ref3.cov, rtol=1e-10)
+    ref3_flat = trajectory(D3, S3)
+    assert np.isnan(tr3_flat.theta[:2]).all() and np.isfinite(tr3_flat.theta[2:]).all()
+    np.testing.assert_allclose(tr3_flat.theta, ref3_flat.theta, rtol=1e-12)
 
 
 def test_brgtls_lags_the_exact_trajectory_less_and_less():
