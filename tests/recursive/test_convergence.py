@@ -15,7 +15,7 @@ import pytest
 from _recursive_data import SIGMA_615, THETA_2, jump_data, tls_data
 
 from bingham_bayes import tls
-from bingham_bayes.distributions.bgtls import BGTLSPosterior
+from bingham_bayes.distributions.bgtls import BGTLSPosterior, simulate_eiv
 from bingham_bayes.distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
 from bingham_bayes.recursive import BRGTLS, IILRTLS, LRTLS, RGTLS, RLS, RTLS, VBRTLS
 
@@ -230,3 +230,14 @@ def test_vbrtls_forgetting_tracks_a_jump():
         errs[lam] = e
     assert errs[0.99][1800:].mean() < 0.5 * errs[1.0][1800:].mean()
     assert errs[0.99][-300:].mean() < 0.1
+
+
+def test_singular_sigma_mixed_ls_tls_converges_to_gtls():
+    S = np.diag([0.0, 0.5, 1.0])  # an exact first regressor (mixed LS-TLS)
+    rng = np.random.default_rng(21)
+    D = simulate_eiv([1.5, -0.5], 3000, Sigma=S, x_cov=np.eye(2), rng=rng)
+    est = BRGTLS(S).update_many(D)
+    lap = BGTLSPosterior.from_data(D, S, prior=-0.5e-6 * np.eye(3)).laplace()
+    assert np.all(np.abs(est.estimate - lap.mean) < 1e-2 * lap.std)
+    np.testing.assert_allclose(est.estimate, tls.gtls(D, S), rtol=1e-3)
+    assert lap.kl(est.posterior) < 1e-4
