@@ -229,20 +229,16 @@ def _is_pd(A, C, L):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _record(j, th1, prec1, th2, prec2, prior_prec, prior_eta, has_prior, out_mean, out_sd,
-            out_s1, out_s1sd, out_s2, out_s2sd):  # pragma: no cover - compiled
-    """Fused posterior and surrogates into row ``j`` of the outputs (NaN where undefined)."""
-    Lam = np.zeros((4, 4))
-    eta = np.zeros(4)
-    C = np.empty((4, 4))
-    L = np.zeros((4, 4))
-    Li = np.zeros((4, 4))
-    cov = np.empty((4, 4))
+            out_s1, out_s1sd, out_s2, out_s2sd, Lam, eta, C, L, Li, cov):  # pragma: no cover
+    """Fused posterior and surrogates into row ``j`` of the outputs (NaN where undefined).
+
+    ``Lam, C, L, Li, cov`` (4, 4) and ``eta`` (4,) are scratch arrays.
+    """
     informed = has_prior
-    if has_prior:
-        for i in range(4):
-            eta[i] = prior_eta[i]
-            for k in range(4):
-                Lam[i, k] = prior_prec[i, k]
+    for i in range(4):
+        eta[i] = prior_eta[i] if has_prior else 0.0
+        for k in range(4):
+            Lam[i, k] = prior_prec[i, k] if has_prior else 0.0
     for i in range(3):
         out_s1[j, i] = th1[i]
         out_s1sd[j, i] = np.nan
@@ -304,6 +300,12 @@ def run_block(sig, prev, has_prev, T_s, k_e, midpoint, lam, forget_prior,
     L = np.zeros((5, 5))
     Li = np.zeros((5, 5))
     tmp = np.empty((5, 5))
+    w_lam = np.zeros((4, 4))
+    w_eta = np.zeros(4)
+    w_c = np.zeros((4, 4))
+    w_l = np.zeros((4, 4))
+    w_li = np.zeros((4, 4))
+    w_cov = np.zeros((4, 4))
     n_rec = 0
     inv_T = 1.0 / T_s
     for k in range(M):
@@ -354,6 +356,7 @@ def run_block(sig, prev, has_prev, T_s, k_e, midpoint, lam, forget_prior,
         if record_every > 0 and counts[0] % record_every == 0:
             out_idx[n_rec] = counts[0]
             _record(n_rec, th1, prec1, th2, prec2, prior_prec, prior_eta, has_prior,
-                    out_mean, out_sd, out_s1, out_s1sd, out_s2, out_s2sd)
+                    out_mean, out_sd, out_s1, out_s1sd, out_s2, out_s2sd,
+                    w_lam, w_eta, w_c, w_l, w_li, w_cov)
             n_rec += 1
     return 0, -1, n_rec

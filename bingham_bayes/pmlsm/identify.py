@@ -34,14 +34,18 @@ round-off).
 Honesty of the intervals
 ------------------------
 Algorithm 6 treats the rows as independent and the two equations as independent. Both
-are false: consecutive rows share a sample (lag-1 correlation; in the midpoint form the
-averaged currents appear in two rows), and ``d_1``, ``d_2`` share the current and
-position noise. :func:`sandwich_posterior` (used by ``identify(..., joint=True)``)
-replaces the product of the two Laplace likelihoods by one normal likelihood with the
-robust covariance :math:`H^{-1} J H^{-1}`, where :math:`H` is the summed Laplace
-precision and :math:`J` the variance of the summed per-row scores of *both*
-equations, with their lag-1 cross-covariances (rows are 1-dependent, so the truncated
-estimator is consistent).
+are false: consecutive rows share a sample, and ``d_1``, ``d_2`` share the current and
+position noise. The dominant residual noise is the differenced current noise
+``L Di/T_s``, so the per-row scores have a lag-1 correlation near -1/2: their sum
+partly telescopes and the Laplace precision *understates* the information (the
+surrogates' intervals are several times too wide at low noise), which in turn lets the
+prior of eq. (7.26), centred at 1.5 theta, pull the posterior mean by several percent.
+:func:`sandwich_posterior` (``identify(..., joint=True)``) replaces the product of the
+two Laplace likelihoods by one normal likelihood with the robust covariance
+:math:`H^{-1} J H^{-1}`: :math:`H` the summed Laplace precision and :math:`J` the
+variance of the summed per-row scores of *both* equations by batch means (rows are
+1-dependent). It needs all rows, so it is a batch (end-of-record) correction; the
+streaming posterior is Algorithm 6's. Numbers: ``papers/thesis/fig7_7_7_9.py``.
 """
 
 from __future__ import annotations
@@ -777,6 +781,8 @@ def sandwich_posterior(
     consecutive : array_like of bool, shape (N - 1,), optional
         Whether rows ``i`` and ``i + 1`` share a sample (default all; ``False`` across a
         skipped sample).
+    block : int, optional
+        Rows per batch, default ``round(sqrt(N))``.
 
     Returns
     -------
@@ -789,11 +795,14 @@ def sandwich_posterior(
 
         .. math::
 
-            J = \sum_i g_i g_i^T + \sum_i (g_i g_{i+1}^T + g_{i+1} g_i^T), \qquad
-            g_i = w_i (P^T s_{1,i} + s_{2,i}),
+            J = \sum_b G_b G_b^T + \sum_{b} (g_{l(b)} g_{f(b+1)}^T + g_{f(b+1)} g_{l(b)}^T),
+            \qquad g_i = w_i (P^T s_{1,i} + s_{2,i}),
 
-        where :math:`s_{j,i}` is the score of row i of equation j at
-        :math:`\hat\theta_j`.
+        the batch-means estimate of :math:`\operatorname{Var}\sum_i g_i` (blocks
+        :math:`b` of ``block`` consecutive rows with sums :math:`G_b`; the boundary terms
+        pair the last row of a block with the first of the next, the only correlated
+        pair across a boundary), where :math:`s_{j,i}` is the score of row i of equation
+        j at :math:`\hat\theta_j`.
 
     Raises
     ------
@@ -806,7 +815,11 @@ def sandwich_posterior(
     :math:`H^{-1} J H^{-1}` is the sampling covariance of :math:`\hat\theta_L` when the
     rows are 1-dependent (consecutive rows share one sample) and the two equations'
     noises correlate; with independent rows and equations and the right noise model
-    :math:`J \approx H` and the ordinary product of Algorithm 6 is recovered.
+    :math:`J \approx H` and the ordinary product of Algorithm 6 is recovered. A plain
+    lag-1 (Newey-West) estimate is not used: the scores' lag-1 correlation is close to
+    -1/2 (the dominant residual noise is a differenced current noise), so
+    :math:`\Gamma_0 + 2\Gamma_1` is a small difference of large terms and its estimate
+    is often indefinite; batch means are positive semi-definite by construction.
     """
     D1 = _validate.as_finite_array(D1, "D1", ndim=2)
     D2 = _validate.as_finite_array(D2, "D2", ndim=2)
@@ -924,6 +937,7 @@ def identify(
     pole_pitch: float | None = None,
     noise_cov: ArrayLike | None = None,
     prior: Normal | None | Literal["table_7_1"] = "table_7_1",
+    theta0: ArrayLike | None = None,
     form: Literal["midpoint", "euler"] = "midpoint",
     forgetting: float = 1.0,
     record_every: int = 100,
@@ -950,6 +964,8 @@ def identify(
     prior : Normal, None or "table_7_1", optional
         Normal prior over ``[L_d, L_q, R, Psi_PM]``; default eq. (7.26) for the Tab. 7.1
         motor (:func:`table_7_1_prior`).
+    theta0 : array_like, shape (4,), optional
+        Starting point of both B-RGTLS; default the prior mean (required without one).
     form : {"midpoint", "euler"}, optional
         Synthesized-measurement form.
     forgetting : float, optional
@@ -994,7 +1010,7 @@ def identify(
     sc, T_s, pole_pitch = _covariances(noise_cov, data if isinstance(data, MeasurementRecord)
                                        else sig, T_s, pole_pitch, form)  # fmt: skip
     est = PMLSMRGTLS(sc.Sigma_1, sc.Sigma_2, T_s=T_s, pole_pitch=pole_pitch, prior=prior,
-                     form=form, forgetting=forgetting, nonfinite=nonfinite,
+                     theta0=theta0, form=form, forgetting=forgetting, nonfinite=nonfinite,
                      backend=backend)  # fmt: skip
     if nonfinite == "raise":  # fail before any work
         bad = ~np.isfinite(sig)
