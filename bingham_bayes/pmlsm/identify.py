@@ -544,7 +544,12 @@ class PMLSMRGTLS:
         ]  # fmt: skip
 
     def _run_numba(self, sig: np.ndarray, record_every: int) -> Trajectory:
-        from . import _kernel
+        try:
+            from . import _kernel
+        except ImportError as exc:  # numba missing
+            raise ImportError(
+                f"backend='numba' needs numba ({exc}); install it or pass backend='numpy'"
+            ) from exc
 
         s1, s2 = self._eq1.state_dict(), self._eq2.state_dict()
         a1 = {k: np.array(s1[k]) for k in ("theta", "Sigma", "P", "R", "Rp", "precision")}

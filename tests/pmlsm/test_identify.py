@@ -368,3 +368,18 @@ def test_sandwich_posterior_shape_and_proper(rec):
     np.testing.assert_allclose(again.mean, j.mean, rtol=1e-12)
     with pytest.raises(ValueError, match="shapes"):
         sandwich_posterior(D1[:, :3], D2, res.estimator)
+
+
+def test_rotary_pmsm_noise_free_recovery():
+    """The same estimator serves a rotary PMSM (position in rad, pole pitch pi / p_p)."""
+    from bingham_bayes.pmlsm import PMSMParams
+
+    p = PMSMParams(L_d=2e-3, L_q=3e-3, R=0.5, Psi_PM=0.05, J=2e-5, p_p=4, B=1e-3)
+    rng = np.random.default_rng(8)
+    u = prgs(6001, T_s=1e-4, T_u=20e-3, rng=rng)
+    rec = simulate(p, u, T_s=1e-4, noise_cov=None)
+    model = np.diag([1e-6, 1e-6, 1e-8, 1e-8, 1e-10])
+    prior = Normal(1.3 * p.theta, np.diag((0.3 * p.theta) ** 2))
+    res = identify(rec, noise_cov=model, prior=prior, record_every=0)
+    assert rec.position_unit == "rad" and rec.pole_pitch == pytest.approx(np.pi / 4)
+    np.testing.assert_allclose(res.posterior.mean, p.theta, rtol=1e-3)  # measured: 5e-5
