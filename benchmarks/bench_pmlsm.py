@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     def run_numba_post():
         e = fresh("numba")
         t = time.perf_counter()
-        tr = e._run(sig, 1)
+        tr = e.run(sig, record_every=1)
         dt = time.perf_counter() - t
         assert tr.mean.shape == (N, 4) and np.isfinite(tr.mean[-1]).all()
         return dt
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     n_np_post = min(n_np, 5_000)
     e_np_post = fresh("numpy")
     t = time.perf_counter()
-    e_np_post._run(sig[:n_np_post], 1)
+    e_np_post.run(sig[:n_np_post], record_every=1)
     np_post_times.append(time.perf_counter() - t)
     results["numpy_update"] = {
         "samples": n_np, "seconds_min": min(np_times),

@@ -453,15 +453,13 @@ class PMLSMRGTLS:
         self.update_many(s[None, :])
         return self
 
-    def update_many(self, samples: ArrayLike, *, record_every: int = 0) -> PMLSMRGTLS:
+    def update_many(self, samples: ArrayLike) -> PMLSMRGTLS:
         """Absorb a block of samples in order, atomically (all or nothing).
 
         Parameters
         ----------
         samples : array_like, shape (M, 5)
             Consecutive samples ``[i_d, i_q, u_d, u_q, l]``.
-        record_every : int, optional
-            Used by :func:`identify`; leave 0.
 
         Returns
         -------
@@ -475,8 +473,36 @@ class PMLSMRGTLS:
         FloatingPointError
             If a step fails numerically; nothing is absorbed.
         """
-        self._last_traj = self._run(samples, record_every)
+        self.run(samples, record_every=0)
         return self
+
+    def run(self, samples: ArrayLike, *, record_every: int = 1) -> Trajectory:
+        """Absorb a block like :meth:`update_many` and return the posterior trajectory.
+
+        Parameters
+        ----------
+        samples : array_like, shape (M, 5)
+            Consecutive samples ``[i_d, i_q, u_d, u_q, l]``.
+        record_every : int, optional
+            Record the fused posterior (mean, sd) and the surrogates whenever the total
+            sample count is a multiple of this (1: after every sample, Algorithm 6's
+            output; 0: never).
+
+        Returns
+        -------
+        Trajectory
+            The records made during this call.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`update_many`, or for a negative ``record_every``.
+        FloatingPointError
+            As :meth:`update_many`.
+        """
+        if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 0:
+            raise ValueError(f"`record_every` must be a non-negative int; got {record_every!r}")
+        return self._run(samples, int(record_every))
 
     def _run(self, samples: ArrayLike, record_every: int) -> Trajectory:
         try:

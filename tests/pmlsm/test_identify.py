@@ -75,8 +75,8 @@ def _both_backends(rec, kw):
     out = {}
     for backend in ("numpy", "numba"):
         est = _estimator(rec, backend, **kw)
-        t1 = est._run(sig[:1234], 25)
-        t2 = est._run(sig[1234:], 25)
+        t1 = est.run(sig[:1234], record_every=25)
+        t2 = est.run(sig[1234:], record_every=25)
         out[backend] = (est, (t1, t2))
     return out["numpy"], out["numba"]
 
@@ -129,7 +129,8 @@ def test_kernel_vs_numpy_with_forgotten_prior_is_conditioning_limited(rec):
     sig = rec.signals().copy()
     sig[700, 2] = np.nan
     c = _estimator(rec, "numpy", **kw)
-    trc = (c._run(sig[:1234] * (1 + 2.0**-52), 25), c._run(sig[1234:] * (1 + 2.0**-52), 25))
+    eps = 1 + 2.0**-52
+    trc = (c.run(sig[:1234] * eps, record_every=25), c.run(sig[1234:] * eps, record_every=25))
     ulp = max(_max_dev(x, y)[0] for x, y in zip(tra, trc, strict=True))
     dev = max(_max_dev(x, y)[0] for x, y in zip(tra, trb, strict=True))
     assert dev <= max(2.0 * ulp, 1e-6), (dev, ulp)
@@ -383,3 +384,15 @@ def test_rotary_pmsm_noise_free_recovery():
     res = identify(rec, noise_cov=model, prior=prior, record_every=0)
     assert rec.position_unit == "rad" and rec.pole_pitch == pytest.approx(np.pi / 4)
     np.testing.assert_allclose(res.posterior.mean, p.theta, rtol=1e-3)  # measured: 5e-5
+
+
+def test_run_records_every_sample_and_matches_posterior(rec):
+    est = _estimator(rec, "numba")
+    tr = est.run(rec.signals()[:300], record_every=1)
+    assert tr.mean.shape == (300, 4)
+    np.testing.assert_array_equal(tr.index, np.arange(1, 301))
+    post = est.posterior
+    np.testing.assert_allclose(tr.mean[-1], post.mean, rtol=1e-12)
+    np.testing.assert_allclose(tr.sd[-1], post.std, rtol=1e-9)
+    with pytest.raises(ValueError, match="record_every"):
+        est.run(rec.signals()[:3], record_every=-1)
