@@ -9,8 +9,9 @@ a sample :math:`d = [x; y]`, so the likelihood of ``k`` samples (with forgetting
   the Laplace precision at the current estimate.
 - :class:`LRTLS` (Alg. 8): normal prior; Levenberg-Marquardt steps on the log posterior
   per sample and the Laplace precision.
-- :class:`VBRTLS` (Alg. 9): normal prior, ``m = 1``; Levenberg-Marquardt steps on the
-  closed-form ELBO (:mod:`bingham_bayes.approx.vb1d`) per sample.
+- :class:`VBRTLS` (Alg. 9): normal prior; Levenberg-Marquardt steps on the ELBO per
+  sample (closed form of :mod:`bingham_bayes.approx.vb1d` for m = 1, Gauss-Hermite
+  cubature with autograd derivatives for m <= 4).
 
 Their batch counterparts are :class:`~bingham_bayes.distributions.btls.BTLSPosterior`
 (``map``, ``laplace(jacobian=False)``) and
@@ -20,6 +21,7 @@ Their batch counterparts are :class:`~bingham_bayes.distributions.btls.BTLSPoste
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -38,7 +40,7 @@ from ._base import (
     theta_from_direction,
 )
 
-__all__ = ["IILRTLS", "LRTLS", "VBRTLS", "elbo_derivatives"]
+__all__ = ["IILRTLS", "LRTLS", "VBRTLS", "elbo_derivatives", "elbo_derivatives_cubature"]
 
 
 def _noise_var(noise_var: float) -> float:
@@ -476,18 +478,101 @@ def elbo_derivatives(
     return val, np.array([L_mu, L_v]), np.array([[L_mumu, L_muv], [L_muv, L_vv]])
 
 
-class VBRTLS(RecursiveEstimator):
-    r"""Recursive variational-Bayes TLS (thesis Algorithm 9), ``m = 1``.
+@functools.lru_cache(maxsize=8)
+def _cubature(m: int):
+    """Gauss-Hermite tensor rule for ``E[g(u)]``, ``u ~ N(0, I_m)``."""
+    import torch
+
+    k = {2: 24, 3: 14, 4: 10}[m]
+    x1, w1 = np.polynomial.hermite_e.hermegauss(k)  # weight exp(-u^2/2)
+    w1 = w1 / w1.sum()
+    grids = np.meshgrid(*([x1] * m), indexing="ij")
+    u = np.stack([g.ravel() for g in grids], axis=1)
+    w = np.prod(np.meshgrid(*([w1] * m), indexing="ij"), axis=0).ravel()
+    return torch.as_tensor(u, dtype=torch.float64), torch.as_tensor(w, dtype=torch.float64)
+
+
+def elbo_derivatives_cubature(
+    mu: np.ndarray, cov: np.ndarray, Omega: np.ndarray, prior_mean: np.ndarray,
+    prior_precision: np.ndarray,
+) -> tuple[float, np.ndarray, np.ndarray]:  # fmt: skip
+    r"""ELBO of :math:`q = \mathcal N(\mu, \Sigma)` (2 <= m <= 4) with gradient and Hessian.
 
     Parameters
     ----------
-    prior_mean : float
+    mu : numpy.ndarray, shape (m,)
+        Variational mean.
+    cov : numpy.ndarray, shape (m, m)
+        Variational covariance, positive definite.
+    Omega : numpy.ndarray, shape (m + 1, m + 1)
+        Forgotten data matrix :math:`-\sum_i \lambda^{k-i} d_i d_i^T / (2 s^2)`.
+    prior_mean : numpy.ndarray, shape (m,)
+        Prior mean.
+    prior_precision : numpy.ndarray, shape (m, m)
+        Prior precision.
+
+    Returns
+    -------
+    value : float
+        :math:`E_q[t^T\Omega t / t^T t] - \tfrac12(\mathrm{tr}(\Sigma_p^{-1}\Sigma) +
+        r^T\Sigma_p^{-1} r) + \tfrac12\log\det\Sigma` (:math:`r = \mu - \mu_p`; the
+        ELBO up to a constant), the expectation by the Gauss-Hermite tensor rule of
+        :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.vb`
+        (``method="cubature"``), so both have the same optimum.
+    grad, hess : numpy.ndarray
+        Gradient ``(p,)`` and Hessian ``(p, p)`` with respect to
+        :math:`z = [\mu; \mathrm{vech}\,\Sigma]` (lower triangle, row-major as
+        ``numpy.tril_indices``), ``p = m + m (m + 1) / 2``, by torch autograd through the
+        Cholesky factor.
+    """
+    import torch
+
+    m = mu.shape[0]
+    U, W = _cubature(m)
+    rows, cols = np.tril_indices(m)
+    r_t, c_t = torch.as_tensor(rows), torch.as_tensor(cols)
+    Om = torch.as_tensor(Omega, dtype=torch.float64)
+    mp = torch.as_tensor(prior_mean, dtype=torch.float64)
+    Pp = torch.as_tensor(prior_precision, dtype=torch.float64)
+    minus = -torch.ones((U.shape[0], 1), dtype=torch.float64)
+
+    def elbo(z):
+        S = torch.zeros((m, m), dtype=torch.float64).index_put((r_t, c_t), z[m:])
+        S = S + torch.tril(S, -1).T
+        L = torch.linalg.cholesky(S)
+        t = torch.cat([z[:m] + U @ L.T, minus], dim=1)
+        f = torch.einsum("ni,ij,nj->n", t, Om, t) / torch.einsum("ni,ni->n", t, t)
+        r = z[:m] - mp
+        return W @ f - 0.5 * (torch.sum(Pp * S) + r @ Pp @ r) + torch.log(torch.diagonal(L)).sum()
+
+    z0 = torch.as_tensor(np.concatenate([mu, cov[rows, cols]]), dtype=torch.float64)
+    z0.requires_grad_(True)
+    threads = torch.get_num_threads()
+    # these tensors are small: intra-op threads only contend (30x slower on a busy machine)
+    torch.set_num_threads(1)
+    try:
+        val = elbo(z0)
+        (g,) = torch.autograd.grad(val, z0, create_graph=True)
+        H = torch.stack([torch.autograd.grad(gi, z0, retain_graph=True)[0] for gi in g])
+    finally:
+        torch.set_num_threads(threads)
+    H = H.detach().numpy()
+    return float(val.detach()), g.detach().numpy(), 0.5 * (H + H.T)
+
+
+class VBRTLS(RecursiveEstimator):
+    r"""Recursive variational-Bayes TLS (thesis Algorithm 9), m <= 4.
+
+    Parameters
+    ----------
+    prior_mean : float or array_like, shape (m,)
         Prior mean :math:`\mu_p` (also the initial variational mean).
-    prior_var : float
-        Prior variance :math:`\sigma_p^2` (also the initial variational variance;
-        Tab. 6.1: :math:`z_0 = [\mu_p, \Sigma_p]`).
+    prior_cov : float or array_like, shape (m, m)
+        Prior covariance :math:`\Sigma_p` (a variance for m = 1), symmetric positive
+        definite; also the initial variational covariance (Tab. 6.1:
+        :math:`z_0 = [\mu_p, \Sigma_p]`).
     noise_var : float
-        Noise variance :math:`s^2` of both columns.
+        Noise variance :math:`s^2` of every column.
     forgetting : float, optional
         :math:`\lambda \in (0, 1]` on the data term (prior kept).
     i_max : int, optional
@@ -498,31 +583,33 @@ class VBRTLS(RecursiveEstimator):
     Raises
     ------
     ValueError
-        For bad prior, noise, forgetting or damping settings.
+        For bad prior, noise, forgetting or damping settings, or m > 4.
 
     Notes
     -----
     Per sample: :math:`\Omega \leftarrow \lambda\Omega - d d^T/(2s^2)`, then ``i_max``
     trials :math:`\hat z = z - (H + \lambda_d I)^{-1} g` on :math:`-\mathcal L` over
-    :math:`z = (\mu, v)` with :func:`elbo_derivatives`, rejected when
-    :math:`-\mathcal L` increases, :math:`\hat v \le 0` (line 9) or
-    :math:`H + \lambda_d I` is not positive definite. The ELBO is the closed form of
-    :mod:`bingham_bayes.approx.vb1d` (thesis eq. 5.33 with its typos corrected there); the
-    fixed point is :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.vb`.
-    Typos of the printed algorithm: line 1 sets ``d`` where ``z`` is meant (``d`` is
-    also the data), line 2's :math:`\lambda_p` is :math:`\lambda_0`, and line 8 steps
-    from ``d`` instead of ``z``. Only ``m = 1`` has a closed-form ELBO (the thesis
-    likewise); for ``m > 1`` use ``NormalPriorTLSPosterior.vb(method="cubature")`` on
-    the forgotten :math:`\Omega`.
+    :math:`z = [\mu; \mathrm{vech}\,\Sigma]` (the variance :math:`v` for m = 1),
+    rejected when :math:`-\mathcal L` increases, :math:`\hat\Sigma \not\succ 0` (line 9) or
+    :math:`H + \lambda_d I` is not positive definite. For m = 1 the ELBO and its
+    derivatives are closed forms (:func:`elbo_derivatives`; the ELBO of
+    :mod:`bingham_bayes.approx.vb1d`, thesis eq. 5.33 with its typos corrected there), and
+    the fixed point is :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.vb`;
+    for 2 <= m <= 4 the thesis gives no ELBO: the expectation is the Gauss-Hermite cubature
+    of ``NormalPriorTLSPosterior.vb(method="cubature")`` with torch autograd derivatives
+    (:func:`elbo_derivatives_cubature`; about 10 ms per trial for m = 2), with the same
+    fixed point. Typos of the printed algorithm: line 1 sets ``d`` where ``z`` is meant
+    (``d`` is also the data), line 2's :math:`\lambda_p` is :math:`\lambda_0`, and line 8
+    steps from ``d`` instead of ``z``.
     """
 
     algorithm = "VBRTLS"
     _fields = {
         "theta": "m",
-        "var": "float",
+        "cov": "mm",
         "Omega": "nn",
-        "prior_mean": "float",
-        "prior_var": "float",
+        "prior_mean": "m",
+        "prior_cov": "mm",
         "noise_var": "float",
         "forgetting": "float",
         "damping": "float",
@@ -536,8 +623,8 @@ class VBRTLS(RecursiveEstimator):
 
     def __init__(
         self,
-        prior_mean: float,
-        prior_var: float,
+        prior_mean: ArrayLike,
+        prior_cov: ArrayLike,
         *,
         noise_var: float,
         forgetting: float = 1.0,
@@ -546,37 +633,55 @@ class VBRTLS(RecursiveEstimator):
         damping_bounds: tuple[float, float] = (1e-10, 1e10),
         iota: float = 2.0,
     ):
-        mp = _validate.as_finite_array(prior_mean, "prior_mean").reshape(-1)
-        vp = _validate.as_finite_array(prior_var, "prior_var").reshape(-1)
-        if mp.shape != (1,) or vp.shape != (1,):
+        prior = Normal(prior_mean, prior_cov)
+        if prior.dim > 4:
             raise ValueError(
-                "VBRTLS needs m = 1: `prior_mean` and `prior_var` must be scalars; got shapes "
-                f"{np.shape(prior_mean)} and {np.shape(prior_var)} (for m > 1 use "
-                "NormalPriorTLSPosterior.vb(method='cubature'))"
+                f"VBRTLS supports m <= 4 (closed form for m = 1, cubature up to 4); got m = "
+                f"{prior.dim}"
             )
-        if not vp[0] > 0:
-            raise ValueError(f"`prior_var` must be positive; got {float(vp[0])!r}")
-        self._m = 1
-        self._prior_mean, self._prior_var = float(mp[0]), float(vp[0])
+        self._m = m = prior.dim
+        self._prior_mean, self._prior_cov = prior.mean, prior.cov
         self._noise_var = _noise_var(noise_var)
         self._forgetting = _validate.as_forgetting(forgetting)
         lam0, lo, hi, iota, i_max = _damping(damping0, damping_bounds, iota, i_max)
         self._damping, self._damping_min, self._damping_max = lam0, lo, hi
         self._iota, self._i_max = iota, i_max
-        self._Omega = np.zeros((2, 2))
-        self._theta = np.array([self._prior_mean])
-        self._var = self._prior_var
+        self._Omega = np.zeros((m + 1, m + 1))
+        self._theta = prior.mean
+        self._cov = prior.cov
         self._n = 0
         self._n_accepted = 0
 
+    def _negative_elbo(self, z: np.ndarray, Omega: np.ndarray):
+        """``(J, g, H)`` of ``-ELBO`` at ``z = [mu; vech cov]``, or ``None`` if cov is not PD."""
+        m = self._m
+        if m == 1:
+            if not z[1] > 0:
+                return None
+            val, g, H = elbo_derivatives(
+                z[0], z[1], Omega, self._prior_mean[0], self._prior_cov[0, 0]
+            )
+            return -val, -g, -H
+        rows, cols = np.tril_indices(m)
+        cov = np.zeros((m, m))
+        cov[rows, cols] = z[m:]
+        cov = cov + np.tril(cov, -1).T
+        try:
+            np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            return None
+        Pp = _linalg.cholesky_inverse(self._prior_cov)
+        val, g, H = elbo_derivatives_cubature(z[:m], cov, Omega, self._prior_mean, Pp)
+        return -val, -g, -H
+
     def _step(self, d: np.ndarray) -> None:
+        m = self._m
         Omega = self._forgetting * self._Omega - (0.5 / self._noise_var) * (d[:, None] * d[None, :])
-        mp, vp = self._prior_mean, self._prior_var
-        z = np.array([self._theta[0], self._var])
-        L, g, H = elbo_derivatives(z[0], z[1], Omega, mp, vp)
-        J, g, H = -L, -g, -H
+        rows, cols = np.tril_indices(m)
+        z = np.concatenate([self._theta, self._cov[rows, cols]])
+        J, g, H = self._negative_elbo(z, Omega)
         damp, accepted = self._damping, 0
-        eye = np.eye(2)
+        eye = np.eye(z.shape[0])
         for _ in range(self._i_max):
             try:
                 Lc = np.linalg.cholesky(H + damp * eye)
@@ -584,19 +689,19 @@ class VBRTLS(RecursiveEstimator):
                 damp = min(damp * self._iota, self._damping_max)
                 continue
             z_hat = z - np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
-            if not (z_hat[1] > 0 and np.isfinite(z_hat).all()):
-                damp = min(damp * self._iota, self._damping_max)
-                continue
-            L2, g2, H2 = elbo_derivatives(z_hat[0], z_hat[1], Omega, mp, vp)
-            if np.isfinite(L2) and -L2 <= J:
+            trial = self._negative_elbo(z_hat, Omega) if np.isfinite(z_hat).all() else None
+            if trial is not None and np.isfinite(trial[0]) and trial[0] <= J:
                 damp = max(damp / self._iota, self._damping_min)
-                z, J, g, H = z_hat, -L2, -g2, -H2
+                z, (J, g, H) = z_hat, trial
                 accepted += 1
             else:
                 damp = min(damp * self._iota, self._damping_max)
         if not np.isfinite(Omega).all():
             raise FloatingPointError("the update is not finite; the state is unchanged")
-        self._Omega, self._theta, self._var, self._damping = Omega, z[:1].copy(), float(z[1]), damp
+        cov = np.zeros((m, m))
+        cov[rows, cols] = z[m:]
+        cov = cov + np.tril(cov, -1).T
+        self._Omega, self._theta, self._cov, self._damping = Omega, z[:m].copy(), cov, damp
         self._n += 1
         self._n_accepted += accepted
 
@@ -607,5 +712,5 @@ class VBRTLS(RecursiveEstimator):
 
     @property
     def posterior(self) -> Normal:
-        r"""The variational approximation :math:`q_{VB}(\theta|z) = \mathcal N(\mu, v)`."""
-        return Normal(self._theta, [[self._var]])
+        r"""The variational approximation :math:`q_{VB}(\theta|z) = \mathcal N(\mu, \Sigma)`."""
+        return Normal(self._theta, self._cov)

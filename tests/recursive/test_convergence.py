@@ -241,3 +241,14 @@ def test_singular_sigma_mixed_ls_tls_converges_to_gtls():
     assert np.all(np.abs(est.estimate - lap.mean) < 1e-2 * lap.std)
     np.testing.assert_allclose(est.estimate, tls.gtls(D, S), rtol=1e-3)
     assert lap.kl(est.posterior) < 1e-4
+
+
+def test_vbrtls_two_parameters_converges_to_cubature_vb():
+    s2 = 0.25
+    D = tls_data(120, theta=[1.8, -0.7], noise_var=s2, seed=22)
+    mu_p, S_p = np.array([0.0, 1.0]), np.array([[4.0, 1.0], [1.0, 2.0]])
+    est = VBRTLS(mu_p, S_p, noise_var=s2, i_max=3).update_many(D)
+    vb = NormalPriorTLSPosterior.from_data(D, s2, mu_p, S_p).vb(method="cubature")
+    q = est.posterior
+    assert np.all(np.abs(q.mean - vb.mean) < 1e-3 * vb.std)
+    assert vb.kl(q) < 1e-6

@@ -34,7 +34,10 @@ CASES = {
     "BRGTLS": (lambda m, **kw: BRGTLS(_spd(m), prior=-0.5 * np.eye(m + 1), **kw), (1, 3)),
     "IILRTLS": (lambda m, **kw: IILRTLS(m, noise_var=0.5, **kw), (1, 3)),
     "LRTLS": (lambda m, **kw: LRTLS(np.ones(m), 10.0 * np.eye(m), noise_var=0.5, **kw), (1, 3)),
-    "VBRTLS": (lambda m, **kw: VBRTLS(1.0, 10.0, noise_var=0.5, **kw), (1,)),
+    "VBRTLS": (
+        lambda m, **kw: VBRTLS(np.ones(m), 10.0 * np.eye(m), noise_var=0.5, **kw),
+        (1, 2),
+    ),
 }
 PARAMS = [(name, m) for name, (_, dims) in CASES.items() for m in dims]
 
@@ -43,7 +46,9 @@ def _make(name, m, **kw):
     return CASES[name][0](m, **kw)
 
 
-def _data(m, n=300, seed=0):
+def _data(m, n=300, seed=0, name=None):
+    if name == "VBRTLS" and m > 1:
+        n = min(n, 12)  # cubature + autograd: ~10 ms per trial
     if m == 3:
         return jump_data(n // 2, n - n // 2, seed=seed)
     return tls_data(n, theta=np.linspace(1.0, 2.0, m), noise_var=0.3, seed=seed)
@@ -61,7 +66,7 @@ def _assert_same_state(a, b):
 @pytest.mark.parametrize(("name", "m"), PARAMS)
 @pytest.mark.parametrize("forgetting", [1.0, 0.98])
 def test_block_equals_loop_bit_identical(name, m, forgetting):
-    D = _data(m)
+    D = _data(m, name=name)
     a = _make(name, m, forgetting=forgetting).update_many(D)
     b = _make(name, m, forgetting=forgetting)
     for d in D:
@@ -74,15 +79,15 @@ def test_block_equals_loop_bit_identical(name, m, forgetting):
 @pytest.mark.parametrize(("name", "m"), PARAMS)
 @pytest.mark.parametrize("forgetting", [1.0, 0.97])
 def test_save_restore_continues_bit_identically(name, m, forgetting):
-    D = _data(m, n=160, seed=1)
+    D = _data(m, n=160, seed=1, name=name)
     ref = _make(name, m, forgetting=forgetting).update_many(D)
-    a = _make(name, m, forgetting=forgetting).update_many(D[:70])
+    a = _make(name, m, forgetting=forgetting).update_many(D[: len(D) // 2])
     state = a.state_dict()
     for k, v in state.items():  # plain types only
         assert isinstance(v, (np.ndarray, float, int, bool, str)), (k, type(v))
     b = type(a).from_state_dict(state)
-    a.update_many(D[70:])
-    b.update_many(D[70:])
+    a.update_many(D[len(D) // 2 :])
+    b.update_many(D[len(D) // 2 :])
     _assert_same_state(ref.state_dict(), a.state_dict())
     _assert_same_state(ref.state_dict(), b.state_dict())
     assert np.array_equal(ref.estimate, b.estimate)
@@ -97,19 +102,19 @@ def test_save_restore_continues_bit_identically(name, m, forgetting):
 
 @pytest.mark.parametrize(("name", "m"), PARAMS)
 def test_restore_through_npz(name, m, tmp_path):
-    D = _data(m, n=200, seed=2)
-    a = _make(name, m, forgetting=0.99).update_many(D[:100])
+    D = _data(m, n=200, seed=2, name=name)
+    a = _make(name, m, forgetting=0.99).update_many(D[: len(D) // 2])
     np.savez(tmp_path / "s.npz", **a.state_dict())
     with np.load(tmp_path / "s.npz") as f:
         b = type(a).from_state_dict(dict(f))
-    a.update_many(D[100:])
-    b.update_many(D[100:])
+    a.update_many(D[len(D) // 2 :])
+    b.update_many(D[len(D) // 2 :])
     _assert_same_state(a.state_dict(), b.state_dict())
 
 
 @pytest.mark.parametrize(("name", "m"), PARAMS)
 def test_bad_sample_rejected_state_bit_identical(name, m):
-    D = _data(m, n=50, seed=4)
+    D = _data(m, n=50, seed=4, name=name)
     est = _make(name, m, forgetting=0.99).update_many(D)
     before = est.state_dict()
     d = D[0].copy()
@@ -129,10 +134,10 @@ def test_bad_sample_rejected_state_bit_identical(name, m):
 
 @pytest.mark.parametrize(("name", "m"), PARAMS)
 def test_bad_block_absorbs_nothing(name, m):
-    D = _data(m, n=60, seed=5)
-    est = _make(name, m).update_many(D[:30])
+    D = _data(m, n=60, seed=5, name=name)
+    est = _make(name, m).update_many(D[: len(D) // 2])
     before = est.state_dict()
-    block = D[30:].copy()
+    block = D[len(D) // 2 :].copy()
     block[-1, 0] = np.nan
     with pytest.raises(ValueError, match="finite"):
         est.update_many(block)
@@ -225,8 +230,9 @@ def test_every_public_estimator_is_registered():
         (lambda: LRTLS([0.0], [[1.0]], noise_var=1.0, i_max=0), "i_max"),
         (lambda: LRTLS([0.0], [[1.0]], noise_var=1.0, damping0=1e-12), "damping0"),
         (lambda: LRTLS([0.0], [[1.0]], noise_var=1.0, damping_bounds=(1.0, 0.1)), "damping"),
-        (lambda: VBRTLS([0.0, 1.0], [1.0, 1.0], noise_var=1.0), "m = 1"),
-        (lambda: VBRTLS(0.0, 0.0, noise_var=1.0), "prior_var"),
+        (lambda: VBRTLS([0.0, 1.0], [1.0, 1.0], noise_var=1.0), "cov"),
+        (lambda: VBRTLS(0.0, 0.0, noise_var=1.0), "cov"),
+        (lambda: VBRTLS(np.zeros(5), np.eye(5), noise_var=1.0), "m <= 4"),
     ],
 )
 def test_bad_options_raise(make, match):

@@ -16,7 +16,7 @@ import mpmath
 import numpy as np
 import pytest
 import torch
-from _recursive_data import SIGMA_615, jump_data
+from _recursive_data import SIGMA_615, jump_data, tls_data
 from scipy import special
 
 from bingham_bayes import _linalg
@@ -212,3 +212,45 @@ def test_faddeeva_asymptotic_branch_matches_scipy_and_the_recursion(z):
     for k in range(1, 5):
         ref = complex(mpmath.diff(w, mpmath.mpc(z), k))
         np.testing.assert_allclose(wk[k], ref, rtol=1e-12)
+
+
+def test_cubature_elbo_derivatives_match_an_independent_numpy_rule_and_differences():
+    from bingham_bayes.recursive.btls import elbo_derivatives_cubature
+
+    D = tls_data(40, theta=[1.8, -0.7], noise_var=0.5, seed=6)
+    Om = -D.T @ D / (2 * 0.5)
+    mu, cov = np.array([1.5, -0.5]), np.array([[0.05, 0.01], [0.01, 0.03]])
+    mp, Pp = np.array([0.0, 1.0]), np.linalg.inv(np.array([[4.0, 1.0], [1.0, 2.0]]))
+    val, g, H = elbo_derivatives_cubature(mu, cov, Om, mp, Pp)
+
+    def elbo_np(z):  # the same objective, written with scipy's Gauss-Hermite nodes
+        x, w = special.roots_hermitenorm(24)
+        w = w / w.sum()
+        S = np.array([[z[2], z[3]], [z[3], z[4]]])
+        L = np.linalg.cholesky(S)
+        u = np.stack(np.meshgrid(x, x, indexing="ij"), -1).reshape(-1, 2)
+        ww = np.outer(w, w).ravel()
+        t = np.column_stack([z[:2] + u @ L.T, -np.ones(len(u))])
+        f = np.einsum("ni,ij,nj->n", t, Om, t) / np.einsum("ni,ni->n", t, t)
+        r = z[:2] - mp
+        return ww @ f - 0.5 * (np.sum(Pp * S) + r @ Pp @ r) + np.log(np.diag(L)).sum()
+
+    z = np.array([mu[0], mu[1], cov[0, 0], cov[1, 0], cov[1, 1]])
+    assert val == pytest.approx(elbo_np(z), rel=1e-12)
+    h = 1e-5 * np.array([1.0, 1.0, 0.05, 0.01, 0.03])
+    E = np.diag(h)
+    g_fd = np.array(
+        [(elbo_np(z + e) - elbo_np(z - e)) / (2 * hi) for e, hi in zip(E, h, strict=True)]
+    )
+    np.testing.assert_allclose(g, g_fd, rtol=1e-6, atol=1e-6 * np.abs(g).max())
+    H_fd = np.array(
+        [
+            [
+                (elbo_np(z + a + b) - elbo_np(z + a - b) - elbo_np(z - a + b) + elbo_np(z - a - b))
+                / (4 * ha * hb)
+                for b, hb in zip(E, h, strict=True)
+            ]
+            for a, ha in zip(E, h, strict=True)
+        ]
+    )
+    np.testing.assert_allclose(H, H_fd, rtol=1e-4, atol=1e-4 * np.abs(H).max())
