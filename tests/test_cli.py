@@ -112,3 +112,15 @@ def test_demo_prints_posterior_vs_truth(tmp_path, capsys):
 def test_bingham_demo_still_runs(capsys):
     assert main(["bingham-demo", "--n", "2000"]) == 0
     assert "log normaliser" in capsys.readouterr().out
+
+
+def test_identify_without_metadata_needs_pole_pitch(simulated, tmp_path, capsys):
+    bare = tmp_path / "bare.csv"
+    bare.write_text(simulated.read_text())  # no sidecar JSON next to it
+    rc = main(["pmlsm", "identify", str(bare), "--output", str(tmp_path), "--no-plots"])
+    assert rc == 2
+    assert "pole pitch is unknown" in capsys.readouterr().err
+    rc = main(["pmlsm", "identify", str(bare), "--output", str(tmp_path), "--no-plots",
+               "--pole-pitch", "30"])  # fmt: skip
+    assert rc == 2
+    assert "noise covariance is unknown" in capsys.readouterr().err

@@ -174,7 +174,9 @@ class Trajectory:
         names = ("index", "mean", "sd", "theta_1", "sd_1", "theta_2", "sd_2")
         if not parts:
             shapes = {"index": (0,), "theta_1": (0, 3), "sd_1": (0, 3)}
-            return Trajectory(**{n: np.zeros(shapes.get(n, (0, 4))) for n in names})
+            out = {n: np.zeros(shapes.get(n, (0, 4))) for n in names}
+            out["index"] = out["index"].astype(np.int64)
+            return Trajectory(**out)
         return Trajectory(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
 
 
@@ -564,7 +566,7 @@ class PMLSMRGTLS:
         except ValueError:
             mean, sd = nan4, nan4
         return [
-            np.float64(self._n), mean, sd,
+            np.int64(self._n), mean, sd,
             self._eq1.estimate, nan3 if q1 is None else q1.std,
             self._eq2.estimate, nan4 if q2 is None else q2.std,
         ]  # fmt: skip
@@ -590,7 +592,7 @@ class PMLSMRGTLS:
             pp, pe, hp = np.zeros((4, 4)), np.zeros(4), False
         M = sig.shape[0]
         K = 0 if record_every <= 0 else (self._n + M) // record_every - self._n // record_every
-        out = [np.empty(K), *(np.empty((K, w)) for w in (4, 4, 3, 3, 4, 4))]
+        out = [np.empty(K, dtype=np.int64), *(np.empty((K, w)) for w in (4, 4, 3, 3, 4, 4))]
         status, idx, n_rec = _kernel.run_block(
             sig, prev, has_prev, self._T_s, math.pi / self._pole_pitch, self._form == "midpoint",
             s1["forgetting"], s1["forget_prior"],
