@@ -76,6 +76,8 @@ def run_63(output_dir: Path, *, quick: bool, map_fn) -> dict:
                 "Fig. 6.3: KL(q_L(mu*) || IIL-RTLS), Tab. 6.1, noise 0.25")  # fmt: skip
     at = _at(k, curves, [5, 25, 100, 500])
     undefined = float(np.mean(np.isnan(curves[:, 1:]).any(axis=1)))
+    nan_rows = np.isnan(curves).any(axis=0)
+    last_undefined = int(np.flatnonzero(nan_rows).max() + 1) if nan_rows.any() else 0
     return {
         "figure": "6.3",
         "png": png,
@@ -87,8 +89,11 @@ def run_63(output_dir: Path, *, quick: bool, map_fn) -> dict:
                 "quantity": "mean KL(q_L(mu*) || IIL-RTLS) at k = 5 / 25 / 100 / 500",
                 "thesis": "converges despite the poor start (Fig. 6.3)",
                 "ours": list(at.values()),
-                "note": f"{reps} runs; precision not yet PD after sample 1 in "
-                f"{np.mean(np.isnan(curves[:, 0])):.0%} of runs, later in {undefined:.0%}",
+                "note": f"{reps} runs; median at k = 5 / 25: {np.nanmedian(curves[:, 4]):.1e} / "
+                f"{np.nanmedian(curves[:, 24]):.1e}; precision not yet PD after sample 1 in "
+                f"{np.mean(np.isnan(curves[:, 0])):.0%} of runs, at some later k in "
+                f"{undefined:.0%} (estimate still near the poor start; never after k = "
+                f"{last_undefined})",
             }
         ],
     }
