@@ -13,12 +13,13 @@ class                   what                                              thesis
 :class:`BRGTLS`         B-RGTLS: RGTLS + Laplace precision per step       Alg. 5
 :class:`IILRTLS`        B-TLS, Bingham prior: RTLS + Laplace              Alg. 7
 :class:`LRTLS`          B-TLS, normal prior: LM mode + Laplace            Alg. 8
-:class:`VBRTLS`         B-TLS, normal prior, m = 1: LM on the ELBO        Alg. 9
+:class:`VBRTLS`         B-TLS, normal prior, m <= 4: LM on the ELBO       Alg. 9
 ======================  ================================================  ==========
 
 plus :func:`inverse_iteration` / :func:`rayleigh_quotient_iteration` (Alg. 2, eqs.
-2.30-2.31) and :func:`trajectory`, the exact MAP and Laplace covariance after every
-sample, vectorised.
+2.30-2.31), :func:`trajectory`, the exact MAP and Laplace covariance after every
+sample, vectorised, and :mod:`bingham_bayes.recursive.experiments`, the repetitions of
+the thesis's section 6 experiments (Figs. 6.3-6.5, 6.8; scripts in ``papers/thesis/``).
 """
 
 from ._base import RecursiveEstimator
