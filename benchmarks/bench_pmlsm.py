@@ -15,6 +15,8 @@ to one core with single-threaded BLAS:
   posterior via :func:`~bingham_bayes.distributions.normal.fuse` when asked) on the first
   ``--numpy-samples`` samples (its per-sample cost does not depend on N), and the ratio;
 * the agreement of the two backends on that stretch;
+* the kernel plus the block statistics of the streaming joint posterior
+  (``joint_block=550``, chunks of 20,000 samples) and one ``joint_posterior`` query;
 * the whole :func:`~bingham_bayes.pmlsm.identify.identify` call (covariances, chunked
   kernel, trajectory every 100 samples) for reference.
 
@@ -137,6 +139,26 @@ def main(argv: list[str] | None = None) -> int:
         "samples": N, "seconds_min": min(times), "seconds_median": statistics.median(times),
         "us_per_sample_min": 1e6 * min(times) / N,
         "us_per_sample_median": 1e6 * statistics.median(times) / N,
+    }  # fmt: skip
+
+    def run_numba_joint():
+        e = PMLSMRGTLS.from_noise_cov(rec.noise_cov, rec, prior=prior, backend="numba",
+                                      joint_block=550)  # fmt: skip
+        t = time.perf_counter()
+        for lo in range(0, N, 20_000):  # streaming in chunks, as identify() does
+            e.update_many(sig[lo : lo + 20_000])
+        dt = time.perf_counter() - t
+        t = time.perf_counter()
+        e.joint_posterior  # noqa: B018 (the cost of asking once)
+        return dt, time.perf_counter() - t
+
+    jt = [run_numba_joint() for _ in range(repeat)]
+    times = [x[0] for x in jt]
+    results["numba_update_with_joint_blocks"] = {
+        "samples": N, "joint_block": 550, "chunk": 20_000, "seconds_min": min(times),
+        "us_per_sample_min": 1e6 * min(times) / N,
+        "us_per_sample_median": 1e6 * statistics.median(times) / N,
+        "joint_posterior_seconds_min": min(x[1] for x in jt),
     }  # fmt: skip
 
     sub = sig[:n_np]

@@ -221,6 +221,11 @@ class PMLSMRGTLS:
         before anything is absorbed (``"raise"``). Never absorbed.
     backend : {"numba", "numpy"}, optional
         The compiled kernel (default) or the numpy reference.
+    joint_block : int, optional
+        Also keep, per block of this many rows, the Gram matrices and boundary rows
+        that :attr:`joint_posterior` needs (the streaming form of
+        :func:`sandwich_posterior`; memory grows like ``n_rows / joint_block``). Only
+        with ``forgetting=1``. ``None`` (default): off.
 
     Raises
     ------
@@ -249,6 +254,7 @@ class PMLSMRGTLS:
         P0: float = 1e6,
         nonfinite: Literal["skip", "raise"] = "skip",
         backend: Literal["numba", "numpy"] = "numba",
+        joint_block: int | None = None,
     ):
         S1 = _validate.as_finite_array(Sigma_1, "Sigma_1", ndim=2)
         S2 = _validate.as_finite_array(Sigma_2, "Sigma_2", ndim=2)
@@ -286,6 +292,16 @@ class PMLSMRGTLS:
         self._n = 0
         self._n_rows = 0
         self._n_skipped = 0
+        if joint_block is None:
+            self._jb = 0
+        else:
+            if isinstance(joint_block, bool) or int(joint_block) != joint_block or joint_block < 1:
+                raise ValueError(f"`joint_block` must be a positive int; got {joint_block!r}")
+            if self._eq1.forgetting != 1.0:
+                raise ValueError("`joint_block` (the streaming joint posterior) needs forgetting=1")
+            self._jb = int(joint_block)
+        self._last_row_end = -1
+        self._blocks = _empty_blocks()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -524,9 +540,95 @@ class PMLSMRGTLS:
                 f"`samples` must be finite; sample {k} (overall {self._n + k}), channel "
                 f"{CHANNELS[c]!r} is {sig[k, c]!r} (pass nonfinite='skip' to skip such samples)"
             )
+        n0, rows0, prev0, has0 = self._n, self._n_rows, self._prev.copy(), self._has_prev
         if self._backend == "numba":
-            return self._run_numba(sig, record_every)
-        return self._run_numpy(sig, record_every)
+            traj = self._run_numba(sig, record_every)
+        else:
+            traj = self._run_numpy(sig, record_every)
+        if self._jb:
+            self._accumulate(sig, n0, rows0, prev0, has0)
+        return traj
+
+    def _accumulate(self, sig, n0, rows0, prev0, has0) -> None:
+        """Add the rows formed from ``sig`` to the joint blocks (see :func:`_batch_means`)."""
+        fin = np.all(np.isfinite(sig), axis=1)
+        ext = np.vstack([prev0[None, :], sig])
+        pfin = np.concatenate([[has0], fin[:-1]])
+        has_row = fin & pfin
+        k = np.flatnonzero(has_row)
+        if k.size == 0:
+            return
+        D1, D2 = _rows_many(ext[k], ext[k + 1], self._T_s, math.pi / self._pole_pitch,
+                            self._form == "midpoint")  # fmt: skip
+        end = n0 + k  # 0-based sample index of each row's second sample
+        prev_end = np.concatenate([[self._last_row_end], end[:-1]])
+        adjacent = prev_end == end - 1
+        j = rows0 + np.arange(k.size)
+        start = (j % self._jb == 0) | ~adjacent
+        b = self._blocks
+        cont = not start[0] and b["C1"].shape[0] > 0
+        starts = np.flatnonzero(start)
+        if cont or starts.size == 0 or starts[0] != 0:
+            seg = np.concatenate([[0], starts])
+        else:
+            seg = starts
+        G1 = np.add.reduceat(np.einsum("ri,rj->rij", D1, D1), seg, axis=0)
+        G2 = np.add.reduceat(np.einsum("ri,rj->rij", D2, D2), seg, axis=0)
+        last = np.concatenate([seg[1:], [k.size]]) - 1
+        new = dict(b)
+        if cont:
+            new["C1"] = b["C1"].copy()
+            new["C2"] = b["C2"].copy()
+            new["last1"], new["last2"] = b["last1"].copy(), b["last2"].copy()
+            new["C1"][-1] += G1[0]
+            new["C2"][-1] += G2[0]
+            new["last1"][-1], new["last2"][-1] = D1[last[0]], D2[last[0]]
+            G1, G2, seg, last = G1[1:], G2[1:], seg[1:], last[1:]
+        new["C1"] = np.concatenate([new["C1"], G1])
+        new["C2"] = np.concatenate([new["C2"], G2])
+        new["first1"] = np.concatenate([b["first1"], D1[seg]])
+        new["first2"] = np.concatenate([b["first2"], D2[seg]])
+        new["last1"] = np.concatenate([new["last1"], D1[last]])
+        new["last2"] = np.concatenate([new["last2"], D2[last]])
+        new["adj"] = np.concatenate([b["adj"], adjacent[seg]])
+        self._blocks = new
+        self._last_row_end = int(end[-1])
+
+    @property
+    def joint_posterior(self) -> Normal:
+        r"""Joint, lag-aware posterior of the rows so far (streaming :func:`sandwich_posterior`).
+
+        Equal (to round-off) to ``sandwich_posterior(D1, D2, self, block=joint_block)`` on
+        all rows absorbed, from the stored block Gram matrices and boundary rows: the
+        score sum of a block is a function of its Gram matrix,
+        :math:`\sum_i g_i = -C_{[:m,:]} t / b + (t^T C t / b^2) (\Sigma t)_{[:m]}`.
+
+        Raises
+        ------
+        ValueError
+            If the estimator was built without ``joint_block``, no row was absorbed, a
+            surrogate is not positive definite, or :math:`J` is not positive definite.
+        """
+        if not self._jb:
+            raise ValueError("build the estimator with `joint_block` to get the joint posterior")
+        b = self._blocks
+        if b["C1"].shape[0] == 0:
+            raise ValueError("no rows yet")
+        idx = list(EQ1_PARAMS)
+        G = _block_scores(b["C2"], self._eq2.estimate, self._eq2.Sigma)
+        G[:, idx] += _block_scores(b["C1"], self._eq1.estimate, self._eq1.Sigma)
+        J = G.T @ G
+        a = np.flatnonzero(b["adj"][1:]) + 1  # block a starts adjacent to block a - 1
+        if a.size:
+            gl = _scores(b["last2"][a - 1], self._eq2.estimate, self._eq2.Sigma)
+            gl[:, idx] += _scores(b["last1"][a - 1], self._eq1.estimate, self._eq1.Sigma)
+            gf = _scores(b["first2"][a], self._eq2.estimate, self._eq2.Sigma)
+            gf[:, idx] += _scores(b["first1"][a], self._eq1.estimate, self._eq1.Sigma)
+            C = gl.T @ gf
+            Jc = J + C + C.T
+            if _is_pd(Jc):
+                J = Jc
+        return _sandwich_from_J(self, J)
 
     def _run_numpy(self, sig: np.ndarray, record_every: int) -> Trajectory:
         snapshot = self.state_dict()
@@ -633,7 +735,10 @@ class PMLSMRGTLS:
             "has_prior": self._prior is not None,
             "prior_mean": np.zeros(4) if self._prior is None else self._prior.mean,
             "prior_cov": np.eye(4) if self._prior is None else self._prior.cov,
+            "joint_block": self._jb, "last_row_end": self._last_row_end,
         }  # fmt: skip
+        for k, v in self._blocks.items():
+            out[f"blocks.{k}"] = v.copy()
         for name, eq in (("eq1", self._eq1), ("eq2", self._eq2)):
             for k, v in eq.state_dict().items():
                 out[f"{name}.{k}"] = v
@@ -672,7 +777,8 @@ class PMLSMRGTLS:
 
     def _load(self, state: Mapping[str, Any]) -> None:
         own = ("T_s", "pole_pitch", "form", "nonfinite", "backend", "prev", "has_prev", "n",
-               "n_rows", "n_skipped", "has_prior", "prior_mean", "prior_cov")  # fmt: skip
+               "n_rows", "n_skipped", "has_prior", "prior_mean", "prior_cov", "joint_block",
+               "last_row_end", *(f"blocks.{k}" for k in _empty_blocks()))  # fmt: skip
         missing = [k for k in own if k not in state]
         if missing:
             raise ValueError(f"`state` misses entries {missing}")
@@ -699,6 +805,15 @@ class PMLSMRGTLS:
             else None
         )
         self._eq1, self._eq2 = eqs["eq1"], eqs["eq2"]
+        self._jb = int(state["joint_block"])
+        self._last_row_end = int(state["last_row_end"])
+        blocks = {}
+        for k, v in _empty_blocks().items():
+            arr = np.array(state[f"blocks.{k}"], dtype=v.dtype)
+            if arr.shape[1:] != v.shape[1:]:
+                raise ValueError(f"`state['blocks.{k}']` must have shape (K, *{v.shape[1:]})")
+            blocks[k] = arr
+        self._blocks = blocks
 
     def __repr__(self) -> str:
         return (
@@ -743,6 +858,39 @@ def _covariances(noise_cov, data, T_s, pole_pitch, form):
     sc = synthesized_covariance(S, fin, T_s=T_s, pole_pitch=pole_pitch, form=form,
                                 signals="measured")  # fmt: skip
     return sc, T_s, pole_pitch
+
+
+def _empty_blocks() -> dict[str, np.ndarray]:
+    return {
+        "C1": np.zeros((0, 4, 4)), "C2": np.zeros((0, 5, 5)), "first1": np.zeros((0, 4)),
+        "first2": np.zeros((0, 5)), "last1": np.zeros((0, 4)), "last2": np.zeros((0, 5)),
+        "adj": np.zeros(0, dtype=bool),
+    }  # fmt: skip
+
+
+def _rows_many(prev: np.ndarray, curr: np.ndarray, T_s: float, k_e: float, midpoint: bool):
+    """:func:`_rows` for many intervals, ``(K, 5)`` each -> ``(K, 4)``, ``(K, 5)``."""
+    if midpoint:
+        i_d, i_q = 0.5 * (prev[:, 0] + curr[:, 0]), 0.5 * (prev[:, 1] + curr[:, 1])
+        u_d, u_q = prev[:, 2], prev[:, 3]
+    else:
+        i_d, i_q, u_d, u_q = curr[:, 0], curr[:, 1], curr[:, 2], curr[:, 3]
+    inv_T = 1.0 / T_s
+    dl = curr[:, 4] - prev[:, 4]
+    D1 = np.stack([inv_T * (curr[:, 0] - prev[:, 0]), (-k_e * inv_T) * i_q * dl, i_d, u_d], 1)
+    D2 = np.stack([(k_e * inv_T) * i_d * dl, inv_T * (curr[:, 1] - prev[:, 1]), i_q,
+                   (k_e * inv_T) * dl, u_q], 1)  # fmt: skip
+    return D1, D2
+
+
+def _block_scores(C: np.ndarray, theta: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Score sums of blocks with Gram matrices ``C`` (K, n, n), shape ``(K, m)``."""
+    t = np.append(theta, -1.0)
+    St = S @ t
+    b = float(t @ St)
+    Ct = C @ t
+    q = Ct @ t
+    return -Ct[:, :-1] / b + (q / (b * b))[:, None] * St[None, :-1]
 
 
 # ---------------------------------------------------------------------- sandwich
@@ -872,6 +1020,15 @@ def sandwich_posterior(
             raise ValueError(f"`weights` must have shape ({N},); got {w.shape}")
         g = g * w[:, None]
     J = _batch_means(g, consecutive, block)
+    return _sandwich_from_J(estimator, J)
+
+
+def _sandwich_from_J(estimator: PMLSMRGTLS, J: np.ndarray) -> Normal:  # noqa: N802
+    """Fuse the sandwich likelihood ``N(theta_L, H^-1 J H^-1)`` with the prior."""
+    q1, q2 = estimator.surrogates
+    if q1 is None or q2 is None:
+        raise ValueError("both surrogate precisions must be positive definite")
+    idx = list(EQ1_PARAMS)
     H1, H2 = q1.precision, q2.precision
     H = H2.copy()
     H[np.ix_(idx, idx)] += H1

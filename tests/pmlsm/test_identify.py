@@ -396,3 +396,37 @@ def test_run_records_every_sample_and_matches_posterior(rec):
     np.testing.assert_allclose(tr.sd[-1], post.std, rtol=1e-9)
     with pytest.raises(ValueError, match="record_every"):
         est.run(rec.signals()[:3], record_every=-1)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_streaming_joint_equals_batch_sandwich(rec, backend):
+    sig = rec.signals().copy()
+    sig[1000, 0] = np.nan  # a gap: rows 999 and 1000 are dropped, blocks split there
+    B = 64
+    est = _estimator(rec, backend, joint_block=B)
+    for lo, hi in ((0, 1), (1, 777), (777, 1500), (1500, 3001)):  # arbitrary chunks
+        est.update_many(sig[lo:hi])
+    # the batch computation on the same rows
+    fin = np.all(np.isfinite(sig), axis=1)
+    pair = fin[:-1] & fin[1:]
+    D1, D2 = synthesize(np.where(fin[:, None], sig, 0.0), T_s=rec.T_s,
+                        pole_pitch=rec.pole_pitch)  # fmt: skip
+    pos = np.flatnonzero(pair)
+    batch = sandwich_posterior(D1[pair], D2[pair], est, consecutive=np.diff(pos) == 1, block=B)
+    stream = est.joint_posterior
+    assert np.all(np.abs(stream.mean - batch.mean) < 1e-6 * batch.std)
+    np.testing.assert_allclose(stream.std, batch.std, rtol=1e-6)
+    # and it survives a save / restore, continuing exactly
+    again = PMLSMRGTLS.from_state_dict(est.state_dict())
+    est.update_many(sig[-50:])
+    again.update_many(sig[-50:])
+    np.testing.assert_array_equal(again.joint_posterior.mean, est.joint_posterior.mean)
+
+
+def test_joint_block_options(rec):
+    with pytest.raises(ValueError, match="needs forgetting=1"):
+        _estimator(rec, "numba", joint_block=10, forgetting=0.99)
+    with pytest.raises(ValueError, match="`joint_block` must be a positive int"):
+        _estimator(rec, "numba", joint_block=0)
+    with pytest.raises(ValueError, match="build the estimator with `joint_block`"):
+        _ = _estimator(rec, "numba").joint_posterior
