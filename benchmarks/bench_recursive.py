@@ -4,7 +4,8 @@ Measures, in one run and on one core (thread pools limited to 1 and the process 
 to one CPU where the OS allows):
 
 * per-sample ``update`` cost of every estimator in ``bingham_bayes.recursive`` for
-  m = 2, 4, 10 (VB-RTLS: m = 1 only, the closed-form ELBO), with and without forgetting;
+  m = 2, 4, 10 (VB-RTLS: m = 1, closed-form ELBO, and m = 2, cubature with autograd, on
+  200 samples), with and without forgetting;
   minimum over ``repeat`` passes of ``n`` samples (each pass a fresh estimator; the
   minimum is the pass least disturbed by other processes, the median and the CPU time are
   recorded too), both via ``update_many`` (validation once per block) and via ``update``
@@ -78,23 +79,27 @@ FACTORIES = {
     "BRGTLS": lambda m, S, lam: BRGTLS(S, forgetting=lam),
     "IILRTLS": lambda m, S, lam: IILRTLS(m, noise_var=0.1, forgetting=lam),
     "LRTLS": lambda m, S, lam: LRTLS(np.zeros(m), 10.0 * np.eye(m), noise_var=0.1, forgetting=lam),
-    "VBRTLS": lambda m, S, lam: VBRTLS(0.0, 10.0, noise_var=0.1, forgetting=lam),
+    "VBRTLS": lambda m, S, lam: VBRTLS(
+        np.zeros(m), 10.0 * np.eye(m), noise_var=0.1, forgetting=lam
+    ),
 }
 
 
 def bench_updates(dims, n, repeat, lams):
     rows = []
     for name, make in FACTORIES.items():
-        for m in (1,) if name == "VBRTLS" else dims:
-            D, S = _data(m, n, seed=m)
+        for m in (1, 2) if name == "VBRTLS" else dims:
+            # VB-RTLS for m > 1 integrates by cubature with autograd (~10 ms per trial)
+            slow = name == "VBRTLS" and m > 1
+            n_m, rep_m = (min(n, 200), min(repeat, 2)) if slow else (n, repeat)
+            D, S = _data(m, n_m, seed=m)
             if name == "VBRTLS":
-                x = np.random.default_rng(1).normal(size=n)
-                D = np.column_stack([x, 1.8 * x]) + 0.3 * np.random.default_rng(2).normal(
-                    size=(n, 2)
-                )
+                x = np.random.default_rng(1).normal(size=(n_m, m))
+                D = np.column_stack([x, x @ np.linspace(1.8, 1.0, m)])
+                D = D + 0.3 * np.random.default_rng(2).normal(size=D.shape)
             for lam in lams:
                 t_block, t_row, c_block = [], [], []
-                for _ in range(repeat):
+                for _ in range(rep_m):
                     est = make(m, S, lam)
                     t0, c0 = time.perf_counter(), time.process_time()
                     est.update_many(D)
@@ -110,13 +115,13 @@ def bench_updates(dims, n, repeat, lams):
                         "algorithm": name,
                         "m": m,
                         "forgetting": lam,
-                        "n": n,
+                        "n": n_m,
                         # minimum over passes: the least disturbed by other processes
-                        "us_per_sample_update_many": 1e6 * min(t_block) / n,
-                        "us_per_sample_update": 1e6 * min(t_row) / n,
-                        "cpu_us_per_sample_update_many": 1e6 * min(c_block) / n,
-                        "median_us_per_sample_update_many": 1e6 * float(np.median(t_block)) / n,
-                        "samples_per_s": n / min(t_block),
+                        "us_per_sample_update_many": 1e6 * min(t_block) / n_m,
+                        "us_per_sample_update": 1e6 * min(t_row) / n_m,
+                        "cpu_us_per_sample_update_many": 1e6 * min(c_block) / n_m,
+                        "median_us_per_sample_update_many": 1e6 * float(np.median(t_block)) / n_m,
+                        "samples_per_s": n_m / min(t_block),
                     }
                 )
                 print(
