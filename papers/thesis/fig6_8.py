@@ -62,7 +62,7 @@ def run_68(output_dir: Path, *, quick: bool, map_fn) -> dict:
     fig.savefig(png, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
-    reps = 4 if quick else 50
+    reps = 2 if quick else 50
     rows = map_fn(_errors, seeds(SEED_68 + 1, reps), desc="Fig. 6.8")
     mean_err = {w: np.mean([row["err"][w] for row in rows], axis=0) for w in rows[0]["err"]}
     lag = np.mean([row["lag_end"] for row in rows], axis=0)
