@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 import torch
 from _recursive_data import SIGMA_615, jump_data, tls_data
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import special
 
 from bingham_bayes import _linalg
@@ -254,3 +256,19 @@ def test_cubature_elbo_derivatives_match_an_independent_numpy_rule_and_differenc
         ]
     )
     np.testing.assert_allclose(H, H_fd, rtol=1e-4, atol=1e-4 * np.abs(H).max())
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    c=st.floats(min_value=1e-3, max_value=1e3),
+    lam=st.sampled_from([1.0, 0.97]),
+    forget_prior=st.booleans(),
+)
+def test_brgtls_is_invariant_to_the_units_of_the_data(c, lam, forget_prior):
+    # rows c d with noise c^2 Sigma and prior information R_p / c^2: the same posterior
+    D = jump_data(60, 0, seed=15)
+    kw = {"forgetting": lam, "forget_prior": forget_prior}
+    a = BRGTLS(SIGMA_615, P0=1e3, **kw).update_many(D)
+    b = BRGTLS(c * c * SIGMA_615, P0=1e3 / (c * c), **kw).update_many(c * D)
+    np.testing.assert_allclose(b.estimate, a.estimate, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(b.precision, a.precision, rtol=1e-7, atol=1e-10)
