@@ -157,15 +157,16 @@ def row_recursive(d):
 
 
 def row_pmlsm(d):
-    keys = [k for k in d if isinstance(d[k], (int, float, str))]
+    r = d["results"]
     return (
         "bench_pmlsm",
         "numpy reference (same run)",
-        ", ".join(
-            f"{k}={d[k]:.3g}" if isinstance(d[k], float) else f"{k}={d[k]}" for k in keys[:6]
-        ),
-        str(d.get("date", "")),
-        str(d.get("command", ".venv/bin/python benchmarks/bench_pmlsm.py")),
+        f"PMLSM-RGTLS on {r['numba_update']['samples']} samples: "
+        f"{r['numba_update']['us_per_sample_min']:.2f} us/sample (posterior every sample "
+        f"{r['numba_posterior_every_sample']['us_per_sample_min']:.2f}; target "
+        f"{d['target_us_per_sample']}); numpy/compiled {r['ratio_numpy_over_numba_update']:.0f}x",
+        f"{d['date']}, pinned core {d['machine'].get('pinned_cpu', '')}",
+        d["command"],
     )
 
 
