@@ -846,7 +846,14 @@ def _gaussian_vb(post: NormalPriorTLSPosterior, *, method, tol, size, rng) -> No
         val.backward()
         return float(val.detach()), xt.grad.numpy().copy()
 
-    res = optimize.minimize(neg_elbo, x0, jac=True, method="L-BFGS-B", options={"gtol": tol})
+    # Tiny tensors: torch's intra-op threads only add overhead (measured ~30x slower on a
+    # busy 2-core machine), so evaluate on one thread and restore the setting after.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        res = optimize.minimize(neg_elbo, x0, jac=True, method="L-BFGS-B", options={"gtol": tol})
+    finally:
+        torch.set_num_threads(threads)
     gnorm = float(np.max(np.abs(res.jac)))
     if not res.success and gnorm > tol:
         warnings.warn(
