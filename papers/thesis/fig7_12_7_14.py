@@ -46,7 +46,17 @@ the validation MSE against an independent RK4 integration of the current equatio
 the truth's MSE against its theoretical floor (current-noise variances plus the voltage
 noise filtered by the electrical dynamics). Repetitions over seeds give the fraction of
 seeds in which the identified parameters validate better than the datasheet ones and
-the 95 % coverage of the truth.
+the 95 % coverage of the truth (Alg. 6 and the joint sandwich posterior, with prior
+(7.28) and flat).
+
+What the stand-in shows (see the JSON for the numbers): with this excitation (mover
+speeds of about 0.1 m/s) ``Psi_PM`` is weakly informed, so under prior (7.28) in display
+units -- whose mean is 4.5 prior sd from the true 30.43 mWb -- its posterior stays near
+the datasheet value and its interval misses the truth (and, through the correlation in
+equation 2, the joint posterior's tight ``R`` interval too); the flat prior (the literal
+SI reading) recovers ``Psi_PM`` without bias. Under the display-unit reading, the
+thesis's move of ``Psi_PM`` from 25.94 to 30.43 mWb needs data more informative about
+it than this stand-in's.
 """
 
 from __future__ import annotations
@@ -117,7 +127,7 @@ def _simulate(rng: np.random.Generator, n: int):
 
 def _identify(rec, *, record_every: int = 0):
     res = identify(rec, prior=PRIOR, record_every=record_every, joint=True)
-    flat = identify(rec, prior=None, theta0=THETA_DATASHEET, record_every=0)
+    flat = identify(rec, prior=None, theta0=THETA_DATASHEET, record_every=0, joint=True)
     return res, flat
 
 
@@ -133,7 +143,8 @@ def _rep(ss, *, n: int, n_id: int) -> dict:
     out = {"mse": _mses(val, {"datasheet": THETA_DATASHEET, "map": res.posterior.mean,
                               "joint": res.joint.mean, "flat": flat.posterior.mean,
                               "truth": THETA})}  # fmt: skip
-    for name, post in (("map", res.posterior), ("joint", res.joint), ("flat", flat.posterior)):
+    for name, post in (("map", res.posterior), ("joint", res.joint), ("flat", flat.posterior),
+                       ("flat_joint", flat.joint)):  # fmt: skip
         lo, hi = post.interval(0.95)
         out[name] = {"rel_err": post.mean / THETA - 1, "covers": (lo <= THETA) & (THETA <= hi)}
     q1, q2 = res.surrogates
@@ -441,7 +452,7 @@ def _summarise(rows: list[dict]) -> dict:
         "frac_sd2_lt_sd1_Lq": float(np.mean([r["sd2_lt_sd1_Lq"] for r in rows])),
         "hf_ratio_max": float(max(r["hf_ratio"] for r in rows)),
     }
-    for name in ("map", "joint", "flat"):
+    for name in ("map", "joint", "flat", "flat_joint"):
         err = np.array([r[name]["rel_err"] for r in rows])
         cov = np.array([r[name]["covers"] for r in rows], dtype=float)
         out[name] = {"mean_rel_err": err.mean(axis=0),
@@ -487,8 +498,12 @@ def _comparison(one: dict, s: dict, reps: int) -> list[dict]:
         {"quantity": "SYNTHETIC: 95% coverage of the truth over seeds, Alg. 6 / joint "
          "[L_d, L_q, R, Psi]", "thesis": "not reported",
          "ours": [*s["map"]["coverage95"], *s["joint"]["coverage95"]],
-         "note": f"{reps} seeds; rms rel err Alg. 6 {_fmt(s['map']['rms_rel_err'])}, joint "
-         f"{_fmt(s['joint']['rms_rel_err'])}, flat prior {_fmt(s['flat']['rms_rel_err'])}"},
+         "note": f"{reps} seeds; mean rel err Alg. 6 {_fmt(s['map']['mean_rel_err'])} (Psi "
+         "pulled to the datasheet prior, 4.5 prior sd from the truth), joint "
+         f"{_fmt(s['joint']['mean_rel_err'])}; flat prior (7.28 read in SI): coverage Alg. 6 "
+         f"{_fmt(s['flat']['coverage95'], '.2f')}, joint "
+         f"{_fmt(s['flat_joint']['coverage95'], '.2f')}, rms rel err "
+         f"{_fmt(s['flat']['rms_rel_err'])}"},
         {"quantity": "SYNTHETIC Fig. 7.13: posterior follows the less uncertain surrogate "
          "(L_d: eq. 1; L_q: eq. 2), fraction of seeds", "thesis": "yes (both)",
          "ours": [s["frac_sd1_lt_sd2_Ld"], s["frac_sd2_lt_sd1_Lq"]], "note": follows},
