@@ -24,14 +24,12 @@ issue's public name), while ``bingham_bayes.tls.gtls`` etc. stay module attribut
 
 from __future__ import annotations
 
-import sys
-import types
 import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _linalg, _validate
+from . import _callable_module, _linalg, _validate
 
 __all__ = [
     "ls",
@@ -531,11 +529,4 @@ def corrected_data(D: ArrayLike, theta: ArrayLike, Sigma: ArrayLike | None = Non
     return D - St * (r / s)[:, None]
 
 
-class _CallableModule(types.ModuleType):
-    """The module object, callable as :func:`tls` (``bingham_bayes.tls(D)`` is the solver)."""
-
-    def __call__(self, D: ArrayLike, **kwargs) -> np.ndarray:
-        return tls(D, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+_callable_module.make_callable(__name__, tls)

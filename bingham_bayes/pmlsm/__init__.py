@@ -16,10 +16,10 @@ Modules
   :mod:`._kernel`), :func:`identify` (a whole record), :func:`sandwich_posterior`.
 """
 
+from . import identify, validate  # callable modules: identify(...), validate(...)
 from .identify import (
     PMLSMRGTLS,
     IdentificationResult,
-    identify,
     plot_surrogates,
     plot_trajectory,
     sandwich_posterior,
@@ -59,7 +59,6 @@ from .validate import (
     ato_coefficients,
     ato_speed,
     simulate_currents,
-    validate,
     validation_mse,
 )
 

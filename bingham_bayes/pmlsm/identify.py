@@ -59,7 +59,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import _validate
+from .. import _callable_module, _validate
 from ..distributions.normal import Normal, fuse
 from ..recursive import BRGTLS
 from .model import CHANNELS, MeasurementRecord, PMLSMParams, as_noise_cov
@@ -1350,3 +1350,7 @@ def plot_surrogates(result: IdentificationResult, *, truth: ArrayLike | None = N
     fig.suptitle("Surrogate likelihoods, prior and posterior (cf. thesis Fig. 7.8)")
     fig.tight_layout()
     return fig
+
+
+# ``bingham_bayes.pmlsm.identify(...)`` calls :func:`identify` and stays this module.
+_callable_module.make_callable(__name__, identify)

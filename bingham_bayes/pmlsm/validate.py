@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 from scipy import signal
 from scipy.integrate import solve_ivp
 
-from .. import _validate
+from .. import _callable_module, _validate
 from .model import MeasurementRecord
 
 __all__ = [
@@ -392,3 +392,7 @@ def validate(
     s = slice(int(skip), None)
     mse = validation_mse(record.i_d[s], record.i_q[s], i_d_hat[s], i_q_hat[s])
     return ValidationResult(mse=mse, i_d_hat=i_d_hat, i_q_hat=i_q_hat, speed=np.asarray(v))
+
+
+# ``bingham_bayes.pmlsm.validate(...)`` calls :func:`validate` and stays this module.
+_callable_module.make_callable(__name__, validate)
