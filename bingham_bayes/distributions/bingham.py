@@ -29,20 +29,6 @@ class BinghamFitWarning(UserWarning):
     """The maximum-likelihood fit is ill-determined (nearly degenerate scatter)."""
 
 
-def _acg_bound_b(a: np.ndarray) -> float:
-    """Solve ``sum 1/(b + 2 a_i) = 1`` for ``b`` in ``[1, d]`` (a_i >= 0, min 0)."""
-    d = a.shape[0]
-    b = 1.0  # g(b) = sum 1/(b + 2a) - 1 convex decreasing, g(1) >= 0: Newton increases
-    for _ in range(100):
-        inv = 1.0 / (b + 2.0 * a)
-        g = inv.sum() - 1.0
-        step = g / (-(inv * inv).sum())
-        b -= step
-        if abs(step) <= 1e-15 * b:
-            break
-    return min(max(b, 1.0), float(d))
-
-
 class Bingham:
     r"""Bingham distribution :math:`p(x) \propto \exp(x^T A x)` on the sphere :math:`S^{d-1}`.
 
@@ -286,7 +272,8 @@ class Bingham:
     def _acg(self) -> tuple[np.ndarray, float, float]:
         a = -self.concentrations  # >= 0, exp(-x' diag(a) x)
         d = self.dim
-        b = _acg_bound_b(a)
+        # the KGM bound solves sum 1/(b + 2a_i) = 1: twice the normaliser's saddle shift
+        b = 2.0 * float(_nz.saddle_shift(self.concentrations))
         omega = 1.0 + 2.0 * a / b
         log_m = -0.5 * (d - b) + 0.5 * d * math.log(d / b)
         return omega, b, log_m

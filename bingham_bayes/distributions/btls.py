@@ -85,6 +85,16 @@ def _jacobian_terms(theta: np.ndarray, order: int = 2):
     return val, grad, hess
 
 
+def _forgotten(Omega: np.ndarray, D_new: ArrayLike, noise_var: float, forgetting: float):
+    """``(lam Omega - D'D / (2 s^2), number of rows)`` for validated new rows (eq. 5.10)."""
+    lam = _validate.as_forgetting(forgetting)
+    D_new = np.atleast_2d(_validate.as_finite_array(D_new, "D_new"))
+    n = Omega.shape[0]
+    if D_new.ndim != 2 or D_new.shape[1] != n:
+        raise ValueError(f"`D_new` must have shape (M, {n}); got {D_new.shape}")
+    return lam * Omega - (D_new.T @ D_new) / (2.0 * noise_var), D_new.shape[0]
+
+
 def _data_matrix(D: ArrayLike, noise_var: float) -> np.ndarray:
     D = _tls._as_data(D)
     return -(D.T @ D) / (2.0 * noise_var)
@@ -199,12 +209,8 @@ class BTLSPosterior:
         BTLSPosterior
             A new posterior; ``self`` is unchanged.
         """
-        lam = _validate.as_forgetting(forgetting)
-        D_new = np.atleast_2d(_validate.as_finite_array(D_new, "D_new"))
-        if D_new.ndim != 2 or D_new.shape[1] != self._m + 1:
-            raise ValueError(f"`D_new` must have shape (M, {self._m + 1}); got {np.shape(D_new)}")
-        Om = lam * self._Omega - (D_new.T @ D_new) / (2.0 * self._s2)
-        return type(self)(Om, noise_var=self._s2, n_samples=self._n + D_new.shape[0])
+        Om, k = _forgotten(self._Omega, D_new, self._s2, forgetting)
+        return type(self)(Om, noise_var=self._s2, n_samples=self._n + k)
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -559,12 +565,8 @@ class NormalPriorTLSPosterior:
         NormalPriorTLSPosterior
             A new posterior.
         """
-        lam = _validate.as_forgetting(forgetting)
-        D_new = np.atleast_2d(_validate.as_finite_array(D_new, "D_new"))
-        if D_new.ndim != 2 or D_new.shape[1] != self._m + 1:
-            raise ValueError(f"`D_new` must have shape (M, {self._m + 1}); got {D_new.shape}")
-        Om = lam * self._Omega - (D_new.T @ D_new) / (2.0 * self._s2)
-        return type(self)(Om, self._prior, noise_var=self._s2, n_samples=self._n + len(D_new))
+        Om, k = _forgotten(self._Omega, D_new, self._s2, forgetting)
+        return type(self)(Om, self._prior, noise_var=self._s2, n_samples=self._n + k)
 
     @property
     def dim(self) -> int:

@@ -78,6 +78,7 @@ __all__ = [
     "log_normalizer_mc",
     "grad_log_normalizer",
     "hess_log_normalizer",
+    "saddle_shift",
     "METHODS",
 ]
 
@@ -157,6 +158,31 @@ def _shifted(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if np.all(np.abs(step) <= 1e-15 * s):
             break
     return top + s, kappa + s[..., None]
+
+
+def saddle_shift(lam: ArrayLike) -> np.ndarray | float:
+    r"""Return the shift :math:`s` with :math:`\sum_i 1/(2(\kappa_i + s)) = 1`.
+
+    Here :math:`\kappa = \max\lambda - \lambda`.
+
+    It puts the saddle point of the inversion integral at 0; it lies in
+    ``[1/2, d/2]``. (Twice it is the bound ``b`` of Kent, Ganeiber & Mardia's angular
+    central Gaussian envelope, which solves :math:`\sum_i 1/(b + 2\kappa_i) = 1`.)
+
+    Parameters
+    ----------
+    lam : array_like, shape (..., d)
+        Eigenvalues of ``A``.
+
+    Returns
+    -------
+    float or numpy.ndarray, shape (...)
+        The shift.
+    """
+    lam = _prepare(lam)
+    _, lp = _shifted(lam)
+    out = lp.min(axis=-1)  # kappa_min = 0, so min(kappa + s) = s without cancellation
+    return out[()] if np.ndim(out) == 0 else out
 
 
 def _contour_terms(lp: np.ndarray, order: int):

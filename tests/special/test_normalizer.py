@@ -375,3 +375,13 @@ def test_bad_input():
         nz.log_normalizer_saddlepoint([0.0, 1.0], order=4)
     with pytest.raises(ValueError, match="`n`"):
         nz.log_normalizer_mc([0.0, 1.0], 1)
+
+
+def test_saddle_shift_solves_its_equation_and_is_bounded():
+    rng = np.random.default_rng(40)
+    for d in (2, 3, 6, 10):
+        lam = -(10 ** rng.uniform(-3, 8, size=(50, d))) * (rng.random((50, d)) < 0.8) + 1e6
+        s = nz.saddle_shift(lam)
+        kappa = lam.max(axis=1, keepdims=True) - lam
+        np.testing.assert_allclose(np.sum(0.5 / (kappa + s[:, None]), axis=1), 1.0, rtol=1e-13)
+        assert np.all((s >= 0.5) & (s <= d / 2))
