@@ -126,7 +126,7 @@ def interval_eiv(obj: Any, confidence: float, *, kind: str, size, rng):
     ``kind`` makes no difference (a normal's HDI is its central interval); ``size`` and
     ``rng`` are unused. Raises :class:`EIVUnavailableError` where no sandwich exists.
     """
-    from ..approx.eiv import eiv_normal  # lazy: bingham_bayes.approx imports distributions
+    from ._eiv import eiv_normal  # lazy: _eiv imports the posteriors
 
     return eiv_normal(obj).interval(confidence)
 

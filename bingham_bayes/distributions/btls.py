@@ -35,10 +35,10 @@ from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
 from .. import tls as _tls
-from ..approx.vb1d import VBConvergenceWarning
 from . import _btls_common as _c
 from . import _interface
 from ._marginals import Quadrature1D
+from ._vb1d import VBConvergenceWarning
 from .bingham import Bingham
 from .normal import Normal
 from .normal_prior_tls import NormalPriorTLSPosterior

@@ -25,10 +25,10 @@ from scipy import optimize
 
 from .. import _linalg, _validate
 from .. import tls as _tls
-from ..approx.vb1d import VBConvergenceWarning
 from . import _btls_common as _c
 from . import _interface
 from ._exact import ExactQuadrature
+from ._vb1d import VBConvergenceWarning
 from .normal import Normal
 
 __all__ = ["NormalPriorTLSPosterior", "VBConvergenceWarning"]
@@ -606,7 +606,7 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         if method == "closed-form":
             if self._m != 1:
                 raise ValueError(f"the closed-form VB needs m = 1; here m = {self._m}")
-            from ..approx import vb1d
+            from . import _vb1d as vb1d
 
             mu, sd = vb1d.fit_vb_1d(
                 S=-2.0 * self._s2 * self._Omega,

@@ -16,7 +16,6 @@ import pytest
 import torch
 from scipy import integrate, optimize, special
 
-from bingham_bayes.approx import vb1d
 from bingham_bayes.approx.vb1d import (
     VBConvergenceWarning,
     elbo_1d,
@@ -26,6 +25,7 @@ from bingham_bayes.approx.vb1d import (
     gaussian_rational_expectations,
     log_posterior_1d,
 )
+from bingham_bayes.distributions import _vb1d as vb1d
 
 
 def _problem(n: int, theta: float, noise_var: float, prior_mean: float, prior_var: float, seed):

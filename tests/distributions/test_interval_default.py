@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 import pytest
 
-import bingham_bayes.approx.eiv as eiv_mod
+import bingham_bayes.distributions._eiv as eiv_mod
 from bingham_bayes import (
     BGTLSPosterior,
     BTLSPosterior,
