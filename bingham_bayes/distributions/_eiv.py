@@ -173,8 +173,6 @@ from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
 from ._interface import EIVFallbackWarning, EIVUnavailableError
-from .bgtls import BGTLSPosterior
-from .btls import BTLSPosterior, NormalPriorTLSPosterior
 from .normal import Normal
 
 __all__ = [
@@ -185,12 +183,27 @@ __all__ = [
     "eiv_terms",
 ]
 
-_POSTERIORS = (BGTLSPosterior, BTLSPosterior, NormalPriorTLSPosterior)
+# The posteriors import this module (their interval tables name ``interval_eiv``), so it
+# cannot import them: each posterior class says which noise model its EIV term has in
+# ``_EIV_NOISE``, "sigma" (a general or per-row ``Sigma``: BGTLSPosterior) or "isotropic"
+# (``Sigma = s^2 I``, ``Omega`` already holding ``1/s^2``: BTLSPosterior,
+# NormalPriorTLSPosterior).
+_NOISE_MODELS = ("sigma", "isotropic")
+
+
+def _noise_model(posterior) -> str:
+    noise = getattr(type(posterior), "_EIV_NOISE", None)
+    if noise not in _NOISE_MODELS:
+        raise TypeError(
+            "`posterior` must be a BGTLSPosterior, BTLSPosterior or NormalPriorTLSPosterior; "
+            f"got {type(posterior).__name__}"
+        )
+    return noise
 
 
 def _n_rows(posterior) -> float:
     """Effective number of data rows summarised by the posterior."""
-    if isinstance(posterior, BGTLSPosterior):
+    if _noise_model(posterior) == "sigma":
         return float(posterior.effective_samples)
     n = getattr(posterior, "n_samples", None)
     if n is None:  # NormalPriorTLSPosterior keeps the count without a public name
@@ -240,17 +253,13 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
     ValueError
         For a ``theta`` of the wrong shape or non-finite.
     """
-    if not isinstance(posterior, _POSTERIORS):
-        raise TypeError(
-            "`posterior` must be a BGTLSPosterior, BTLSPosterior or NormalPriorTLSPosterior; "
-            f"got {type(posterior).__name__}"
-        )
+    noise = _noise_model(posterior)
     m = posterior.dim
     th = posterior.map() if theta is None else _as_theta(theta, m)
     t = _linalg.extend(th)
     prior = getattr(posterior, "prior", None)
     n = _n_rows(posterior)
-    if isinstance(posterior, BGTLSPosterior):
+    if noise == "sigma":
         if posterior.heteroscedastic:
             D, S, w = posterior._rows
             H = -_linalg.rows_ratio_derivatives(th, D, S, w)[2]
@@ -383,3 +392,12 @@ def eiv_normal(posterior) -> Normal:
     """
     mean, cov = _fused(eiv_terms(posterior))
     return Normal(mean, cov)
+
+
+def interval_eiv(obj, confidence: float, *, kind: str, size, rng):
+    """Interval table entry ``"eiv"``: normal quantiles of the EIV-corrected normal.
+
+    ``kind`` makes no difference (a normal's HDI is its central interval); ``size`` and
+    ``rng`` are unused. Raises :class:`EIVUnavailableError` where no sandwich exists.
+    """
+    return eiv_normal(obj).interval(confidence)

@@ -21,13 +21,14 @@ entry; ``_default_interval_method`` names the default and ``_interval_reason`` s
 a method does not apply to a given object ("" when it does).
 
 **The EIV default and its fallback.** The B-(G)TLS posteriors register ``"eiv"``
-(:func:`interval_eiv`: the normal quantiles of
-:func:`bingham_bayes.approx.eiv.eiv_normal`) and make it their default where the
-regressors are noisy. Whether it exists is known only once the MAP and the likelihood's
-curvature there are computed (a method, not a property), so ``_interval_reason("eiv")``
-is structural and an :class:`EIVUnavailableError` (a ``ValueError``) is raised at call
-time when the curvature is not positive definite. With ``method="eiv"`` named, that
-error reaches the caller, listing the other methods. With the default (``method=None``)
+(``_eiv.interval_eiv``: the normal quantiles of
+:func:`bingham_bayes.approx.eiv.eiv_normal`, computed in ``_eiv.py`` beside them) and
+make it their default where the regressors are noisy. Whether it exists is known only
+once the MAP and the likelihood's curvature there are computed (a method, not a
+property), so ``_interval_reason("eiv")`` is structural and an
+:class:`EIVUnavailableError` (a ``ValueError``) is raised at call time when the
+curvature is not positive definite. With ``method="eiv"`` named, that error reaches the
+caller, listing the other methods. With the default (``method=None``)
 :func:`dispatch_interval` warns with :class:`EIVFallbackWarning` and returns the
 interval of ``obj._interval_fallback()`` (the exact quantiles of the posterior itself,
 the pre-EIV default) where there is one; where there is none (an improper posterior,
@@ -55,7 +56,6 @@ __all__ = [
     "deprecated",
     "as_confidence",
     "dispatch_interval",
-    "interval_eiv",
     "available_interval_methods",
     "sample_interval",
     "run_mcmc",
@@ -118,17 +118,6 @@ class EIVFallbackWarning(UserWarning):
     >>> np.round(lo, 3), np.round(hi, 3)
     (array([1.186]), array([2.148]))
     """
-
-
-def interval_eiv(obj: Any, confidence: float, *, kind: str, size, rng):
-    """Interval table entry ``"eiv"``: normal quantiles of the EIV-corrected normal.
-
-    ``kind`` makes no difference (a normal's HDI is its central interval); ``size`` and
-    ``rng`` are unused. Raises :class:`EIVUnavailableError` where no sandwich exists.
-    """
-    from ._eiv import eiv_normal  # lazy: _eiv imports the posteriors
-
-    return eiv_normal(obj).interval(confidence)
 
 
 def deprecated(message: str, *, stacklevel: int = 3) -> None:

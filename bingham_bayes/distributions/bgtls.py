@@ -47,7 +47,7 @@ from ..tls import (
     _gtls_eig,
     as_row_sigmas,
 )
-from . import _bgtls_input, _interface
+from . import _bgtls_input, _eiv, _interface
 from ._bgtls_angular import AngularForm
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
@@ -986,8 +986,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         return self.laplace().interval(confidence)
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
+    _EIV_NOISE = "sigma"  # the noise model of its EIV covariance (_eiv.py)
     _INTERVALS = {
-        "eiv": _interface.interval_eiv,
+        "eiv": _eiv.interval_eiv,
         "exact": _interval_exact,
         "quadrature": ExactQuadrature._interval_quadrature,
         "sample": ExactQuadrature._interval_sample,

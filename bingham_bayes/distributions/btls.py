@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from .. import _linalg, _validate
 from .. import tls as _tls
 from . import _btls_common as _c
-from . import _interface
+from . import _eiv, _interface
 from ._marginals import Quadrature1D
 from ._vb1d import VBConvergenceWarning
 from .bingham import Bingham
@@ -509,8 +509,9 @@ class BTLSPosterior:
         return self.laplace().interval(confidence)
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
+    _EIV_NOISE = "isotropic"  # the noise model of its EIV covariance (_eiv.py)
     _INTERVALS = {
-        "eiv": _interface.interval_eiv,
+        "eiv": _eiv.interval_eiv,
         "quadrature": _interval_quadrature,
         "sample": _interval_sample,
         "laplace": _interval_laplace,

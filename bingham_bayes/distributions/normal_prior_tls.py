@@ -26,7 +26,7 @@ from scipy import optimize
 from .. import _linalg, _validate
 from .. import tls as _tls
 from . import _btls_common as _c
-from . import _interface
+from . import _eiv, _interface
 from ._exact import ExactQuadrature
 from ._vb1d import VBConvergenceWarning
 from .normal import Normal
@@ -437,8 +437,9 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         return self.vb().interval(confidence)
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
+    _EIV_NOISE = "isotropic"  # the noise model of its EIV covariance (_eiv.py)
     _INTERVALS = {
-        "eiv": _interface.interval_eiv,
+        "eiv": _eiv.interval_eiv,
         "quadrature": ExactQuadrature._interval_quadrature,
         "sample": ExactQuadrature._interval_sample,
         "mcmc": ExactQuadrature._interval_mcmc,
