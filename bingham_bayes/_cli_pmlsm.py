@@ -1,9 +1,11 @@
-"""The motor identification behind ``bingham-bayes pmlsm identify`` and ``demo``.
+"""``bingham-bayes pmlsm simulate`` and ``pmlsm identify``, and the identification of ``demo``.
 
-Priors (``--prior``), the checks a record must pass before the work, the command line's
-one call of :func:`bingham_bayes.pmlsm.identify`, the outputs (written whole or not at
-all) and the printed table. Imported only by the commands that identify, so ``--help``
-loads none of it; heavy modules are imported inside the functions.
+The options of the two motor commands (:func:`add_parser`), their runs
+(:func:`pmlsm_simulate`, :func:`pmlsm_identify`), priors (``--prior``), the checks a
+record must pass before the work, the command line's one call of
+:func:`bingham_bayes.pmlsm.identify`, the outputs (written whole or not at all) and the
+printed table. Heavy modules are imported inside the functions, so ``--help`` loads
+none of them.
 """
 
 from __future__ import annotations
@@ -17,13 +19,53 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import CLIError
+from ._cli_common import (
+    CLIError,
+    Parser,
+    check_output_dir,
+    check_output_file,
+    forgetting_factor,
+    int_at_least,
+    nonnegative,
+    open_fraction,
+    positive,
+    real,
+    run_provenance,
+)
 
 PARAM_NAMES = ("L_d", "L_q", "R", "Psi_PM")
+T_U_IDENT = 17.24e-3  # hold period of the identification inputs, Tab. 7.1 run [s]
+T_U_VALID = 10.2e-3  # hold period of the validation inputs [s]
 # below this many identification samples the intervals were measured too narrow on
 # simulated Tab. 7.1 records (flat prior, 10 seeds: coverage of L_d, L_q 0-0.7 at 20-1,000
 # samples, 0.9-1.0 at 3,000; python benchmarks/bench_pmlsm_short.py)
 SHORT_RECORD = 3000
+
+IDENTIFY_DESCRIPTION = """\
+Identify [L_d, L_q, R, Psi_PM] (SI: H, H, Ohm, Wb) of a permanent-magnet linear motor
+from a record with PMLSM-RGTLS (thesis Algorithm 6, corrected).
+
+DATA is a CSV file (header line with the columns i_d, i_q, u_d, u_q, l in A, A, V, V, mm,
+and optionally t in s; metadata from DATA.json beside it) or an NPZ file written by
+'bingham-bayes pmlsm simulate' / bingham_bayes.pmlsm.write_npz. Options override the
+file's metadata.
+
+The folder --output receives summary.json (posterior per parameter, the joint posterior
+or why it could not be formed, validation on the held-out end of the record, the prior
+used, the package version, the command line and the seeds) and the plots
+trajectory.png, surrogates.png and validation.png. Nothing in the folder changes unless
+every file is complete.
+
+prior (--prior):
+  flat       (default) no prior information: the result is the likelihood's. A record
+             that does not determine every parameter is refused with the reason.
+  table-7.1  the thesis's eq. 7.26 prior N(1.5 theta_7.1, diag(1e-8, 1e-8, 1e-2, 1e-4))
+             centred at 1.5 times the thesis's Tab. 7.1 motor: only for that motor (or
+             to reproduce the thesis).
+  FILE       a normal prior from a JSON file {"mean": [4 numbers], "cov": [[4 x 4]] or
+             [4 variances]} or an NPZ file with the arrays mean and cov (SI units).
+  --prior-mean and --prior-cov together give a normal prior on the command line.
+"""
 
 
 # ---------------------------------------------------------------------- priors
@@ -422,3 +464,162 @@ def print_notes(summary: dict, file=None) -> None:
     if v is not None:
         for why in v["notes"].values():
             print(f"validation: {why}", file=file)
+
+
+# ---------------------------------------------------------------------- commands
+def add_parser(sub) -> None:
+    """Add ``pmlsm simulate`` and ``pmlsm identify`` to the subparsers ``sub``."""
+    raw = argparse.RawDescriptionHelpFormatter
+    pm = sub.add_parser("pmlsm", help="permanent-magnet linear motor: pmlsm simulate | identify",
+                        description="Permanent-magnet linear motor records: simulate and "
+                        "identify.")  # fmt: skip
+    pms = pm.add_subparsers(dest="pmlsm_command", required=True, metavar="COMMAND",
+                            parser_class=Parser)  # fmt: skip
+    sim = pms.add_parser("simulate", help="write a simulated Tab. 7.1 record (CSV or NPZ)",
+                         description="Write a simulated record of the thesis's Tab. 7.1 "
+                         "motor: FILE.csv with FILE.json beside it, or FILE.npz.")  # fmt: skip
+    sim.add_argument("--output", required=True, metavar="FILE",
+                     help="FILE.csv (+ FILE.json) or FILE.npz; its folder must exist")
+    sim.add_argument("--seed", type=int_at_least(0), default=0)
+    sim.add_argument("--samples", type=int_at_least(3), default=10001)
+    sim.add_argument("--noise-scale", type=nonnegative, default=1.0,
+                     help="factor on the eq. 7.25 noise covariance")
+    sim.add_argument("--T-u", dest="T_u", type=positive, default=T_U_IDENT, metavar="SECONDS",
+                     help="hold period of the random voltages [s] (eq. 7.24)")
+    sim.set_defaults(func=pmlsm_simulate)
+
+    idf = pms.add_parser("identify", help="identify [L_d, L_q, R, Psi_PM] from a record",
+                         description=IDENTIFY_DESCRIPTION, formatter_class=raw)  # fmt: skip
+    idf.add_argument("data", metavar="DATA",
+                     help="record: CSV (columns i_d,i_q,u_d,u_q,l [A,A,V,V,mm]) or NPZ")
+    idf.add_argument("--output", required=True, metavar="DIR",
+                     help="folder for summary.json and the plots (created if missing)")
+    idf.add_argument("--prior", default=None, metavar="flat|table-7.1|FILE",
+                     help="prior over [L_d, L_q, R, Psi_PM] (default flat; see above)")
+    idf.add_argument("--Ts", type=positive, default=None, metavar="SECONDS",
+                     help="sampling period [s] (overrides the file)")
+    idf.add_argument("--pole-pitch", type=positive, default=None, metavar="MM",
+                     help="pole pitch [mm] (unit of the position column)")
+    idf.add_argument("--noise-cov", type=real, nargs=25, default=None, metavar="X",
+                     help="5 x 5 noise covariance of [i_d,i_q,u_d,u_q,l], row-major "
+                     "(A^2, V^2, mm^2)")
+    idf.add_argument("--prior-mean", type=real, nargs=4, default=None, metavar="X",
+                     help="normal prior mean [L_d, L_q, R, Psi_PM] in SI (with --prior-cov)")
+    idf.add_argument("--prior-cov", type=real, nargs="+", default=None, metavar="X",
+                     help="normal prior covariance: 4 variances or 16 entries (SI; with "
+                     "--prior-mean)")
+    idf.add_argument("--forgetting", type=forgetting_factor, default=1.0, metavar="LAMBDA",
+                     help="forgetting factor in (0, 1] (default 1: none)")
+    idf.add_argument("--form", choices=("midpoint", "euler"), default="midpoint",
+                     help="synthesized-measurement form (default midpoint)")
+    idf.add_argument("--record-every", type=int_at_least(0), default=50, metavar="N",
+                     help="trajectory period [samples] (0: only the end)")
+    idf.add_argument("--validation-split", type=open_fraction, default=0.3, metavar="F",
+                     help="fraction held out at the end for validation (default 0.3)")
+    idf.add_argument("--no-plots", action="store_true")
+    idf.add_argument("--no-validate", action="store_true",
+                     help="use every sample for identification, no validation")
+    idf.add_argument("--no-joint", action="store_true", help="skip the joint/sandwich posterior")
+    idf.add_argument("--no-progress", action="store_true")
+    idf.set_defaults(func=pmlsm_identify)
+
+
+def simulate_record(*, seed: int, samples: int, noise_scale: float, T_u: float = T_U_IDENT):
+    from . import pmlsm
+
+    rng = np.random.default_rng(seed)
+    params = pmlsm.PMLSMParams.table_7_1()
+    u = pmlsm.prgs(samples, T_s=pmlsm.TABLE_7_1_T_S, T_u=T_u, rng=rng)
+    return pmlsm.simulate(params, u, T_s=pmlsm.TABLE_7_1_T_S,
+                          noise_cov=noise_scale * pmlsm.TABLE_7_1_NOISE_COV, rng=rng)  # fmt: skip
+
+
+def pmlsm_simulate(args: argparse.Namespace) -> int:
+    from .pmlsm import io
+
+    path = Path(args.output)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise CLIError(f"--output {path}: must end in .csv (with a .json sidecar) or .npz")
+    check_output_file(path, [] if suffix == ".npz" else [io.sidecar_path(path)])
+    rec = simulate_record(seed=args.seed, samples=args.samples, noise_scale=args.noise_scale,
+                           T_u=args.T_u)  # fmt: skip
+    prov = run_provenance(args.argv, {"simulation": args.seed})
+    prov.update(samples=args.samples, noise_scale=args.noise_scale, T_u=args.T_u)
+    try:
+        if suffix == ".npz":
+            io.write_npz(rec, path, provenance=prov)
+            print(f"wrote {path} ({len(rec)} samples, metadata inside)")
+        else:
+            io.write_csv(rec, path, provenance=prov)
+            print(f"wrote {path} and {io.sidecar_path(path)} ({len(rec)} samples)")
+    except OSError as exc:
+        raise CLIError(f"--output {path}: cannot write {exc.filename or path} "
+                       f"({exc.strerror or exc}); nothing was written") from None  # fmt: skip
+    return 0
+
+
+def _read_record(path: Path, args: argparse.Namespace):
+    from .pmlsm import io
+    from .pmlsm.model import as_noise_cov
+
+    if not path.exists():
+        raise CLIError(f"{path}: no such file (DATA is a CSV or NPZ record)")
+    if path.is_dir():
+        raise CLIError(f"{path}: is a folder; DATA is a CSV or NPZ record file")
+    noise = None
+    if args.noise_cov is not None:
+        try:
+            noise = as_noise_cov(np.reshape(args.noise_cov, (5, 5)), "--noise-cov")
+        except ValueError as exc:
+            raise CLIError(f"{exc} (25 numbers, row-major 5 x 5 over i_d, i_q, u_d, u_q, l)"
+                           ) from None  # fmt: skip
+    kw = {"T_s": args.Ts, "pole_pitch": args.pole_pitch, "noise_cov": noise}
+    try:
+        if path.suffix.lower() == ".npz":
+            rec = io.read_npz(path, **kw)
+        else:
+            rec = io.read_csv(path, **kw)
+    except io.MissingMetadataError as exc:
+        raise CLIError(str(exc).replace("pass `T_s`", "pass --Ts SECONDS")) from None
+    except OSError as exc:
+        raise CLIError(f"{exc.filename or path}: cannot read ({exc.strerror or exc})") from None
+    if rec.pole_pitch is None:
+        raise CLIError(f"{path}: the pole pitch is unknown; pass --pole-pitch (mm)")
+    if rec.noise_cov is None:
+        raise CLIError(f"{path}: the noise covariance is unknown; pass --noise-cov (25 numbers)")
+    return rec
+
+
+def pmlsm_identify(args: argparse.Namespace) -> int:
+    from .pmlsm import io
+
+    out = Path(args.output)
+    validate = not args.no_validate
+    check_output_dir(out, output_names(not args.no_plots, validate))
+    prior = resolve_prior(args)
+    path = Path(args.data)
+    rec = _read_record(path, args)
+    try:
+        rec_prov = io.read_provenance(path)
+    except ValueError:
+        rec_prov = None
+    # the identification itself draws no random numbers: only the record's seeds
+    seeds = {"record": None if rec_prov is None else rec_prov.get("seeds")}
+    summary = run_identification(
+        rec, prior=prior, forgetting=args.forgetting, form=args.form, output=out,
+        plots=not args.no_plots, validate=validate, split=args.validation_split,
+        progress=not args.no_progress, record_every=args.record_every, joint=not args.no_joint,
+        source=str(path), provenance=run_provenance(args.argv, seeds),
+    )  # fmt: skip
+    print(f"prior: {prior.description}")
+    print_table(summary, None if rec.params is None else rec.params.theta)
+    print_notes(summary)
+    v = summary["validation"]
+    if v is not None and v["mse_map"] is not None:
+        line = f"validation MSE (A^2): MAP {v['mse_map']:.4g}"
+        if v.get("mse_prior_mean") is not None:
+            line += f", prior mean {v['mse_prior_mean']:.4g}"
+        print(line)
+    print(f"wrote {out / 'summary.json'}" + "".join(f", {out / p}" for p in summary["plots"]))
+    return 0

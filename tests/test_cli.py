@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import bingham_bayes
-from bingham_bayes import _cli_pmlsm, cli
+from bingham_bayes import _cli_pmlsm
 from bingham_bayes.cli import main
 from bingham_bayes.pmlsm import (
     TABLE_7_1_NOISE_COV,
@@ -82,7 +82,7 @@ def no_work(monkeypatch):
         raise AssertionError("the work started before the refusal")
 
     monkeypatch.setattr(ident_mod, "identify", boom)
-    monkeypatch.setattr(cli, "_simulate_record", boom)
+    monkeypatch.setattr(_cli_pmlsm, "simulate_record", boom)
 
 
 # ---------------------------------------------------------------------- round trips
@@ -279,7 +279,7 @@ def test_summary_folder_appearing_during_the_run(simulated, tmp_path, capsys, mo
     _seed_output(out)
     (out / "summary.json").mkdir()
     before = _listing(out)
-    monkeypatch.setattr(cli, "_check_output_dir", lambda *a: None)  # as if created later
+    monkeypatch.setattr(_cli_pmlsm, "check_output_dir", lambda *a: None)  # as if created later
     rc = main(["pmlsm", "identify", str(simulated), "--output", str(out), "--no-progress",
                "--no-validate"])  # fmt: skip
     assert rc == 2

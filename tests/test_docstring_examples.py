@@ -40,7 +40,7 @@ def test_the_classes_are_found():
     assert "samplers.base.Kernel" in names
     assert "bingham_bayes.pmlsm.estimator.PMLSMRGTLS" in names
     assert "bingham_bayes.pmlsm.io.MissingMetadataError" in names
-    assert "bingham_bayes.cli.CLIError" in names
+    assert "bingham_bayes._cli_common.CLIError" in names
     assert len(names) > 40
 
 
