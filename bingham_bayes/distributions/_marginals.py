@@ -3,12 +3,11 @@ r"""Exact one-dimensional CDFs, quantiles and inverse-CDF draws by quadrature (p
 :class:`Quadrature1D` normalises a vectorised log density on an interval of
 :math:`\mathbb R` with a composite Gauss-Legendre rule guided by a centre and a scale
 (the Laplace fit): panel edges at ``centre + scale * u`` for
-:math:`u = 0, \pm 1, \pm 2, \pm 3, \pm 5, \pm 8, \pm 12, \pm 20, \pm 40, \pm 60` (the
-panels of :mod:`bingham_bayes._quadrature`), clipped to the support, plus the finite
-ends of the support; 24 nodes per panel, error estimate against 12. Further *tail
-guides* (e.g. the prior of a posterior whose likelihood factor is bounded, so that its
-tails are the prior's, far wider than the Laplace fit) add their panels outside the
-range of the first guide. The CDF at any
+:math:`u = 0, \pm 1, \pm 2, \pm 3, \pm 5, \pm 8, \pm 12, \pm 20, \pm 40, \pm 60`,
+clipped to the support, plus the finite ends of the support; 24 nodes per panel, error
+estimate against 12. Further *tail guides* (e.g. the prior of a posterior whose
+likelihood factor is bounded, so that its tails are the prior's, far wider than the
+Laplace fit) add their panels outside the range of the first guide. The CDF at any
 point is the tabulated mass up to the nearest tabulated point below plus a Gauss-Legendre
 integral over the rest, and quantiles are found by Newton's method safeguarded by
 bisection on that CDF, so both are exact to the quadrature's round-off (about 1e-12

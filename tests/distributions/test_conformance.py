@@ -30,7 +30,6 @@ import scipy.optimize
 from scipy import integrate, stats
 
 import bingham_bayes._linalg as _linalg
-import bingham_bayes._quadrature as _quadrature
 import bingham_bayes.distributions._marginals as _marginals
 from bingham_bayes import (
     BGTLSPosterior,
@@ -315,7 +314,9 @@ def test_properties_do_not_solve_integrate_or_sample(name, monkeypatch):
         raise Forbidden
 
     monkeypatch.setattr(_linalg, "damped_newton", forbid)
-    monkeypatch.setattr(_quadrature, "integrate_peaked", forbid)
+    # every quadrature of the distributions (Quadrature1D, marginal_log_density,
+    # integrate) takes its nodes from _panel_rule
+    monkeypatch.setattr(_marginals, "_panel_rule", forbid)
     monkeypatch.setattr(_marginals.Quadrature1D, "__init__", forbid)
     monkeypatch.setattr(scipy.optimize, "minimize", forbid)
     monkeypatch.setattr(np.random, "default_rng", forbid)
