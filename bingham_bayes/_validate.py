@@ -117,7 +117,8 @@ def as_finite_array(x: ArrayLike, name: str, *, ndim: int | None = None) -> np.n
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(
-            f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is {arr[tuple(bad)]!r}"
+            f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is "
+            f"{arr[tuple(bad)].item()!r}"
         )
     return arr
 

@@ -158,3 +158,10 @@ def test_bad_rng_named_at_the_public_boundaries():
     with pytest.raises(TypeError, match="`n` must be an int"):
         nz.log_normalizer_mc([0.0, -1.0], "100")
     assert b.sample(5, rng=1).shape == (5, 3)
+
+
+def test_non_finite_entry_is_shown_as_a_plain_number():
+    for bad, shown in ((np.nan, "is nan"), (np.inf, "is inf"), (-np.inf, "is -inf")):
+        with pytest.raises(ValueError) as info:
+            V.as_finite_array(np.array([[1.0, bad]]), "Sigma")
+        assert str(info.value) == f"`Sigma` must be finite; entry (0, 1) {shown}"
