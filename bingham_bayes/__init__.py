@@ -6,7 +6,8 @@ Public objects are re-exported here; see the README for the architecture and
 
 import sys as _sys
 
-from . import tls
+# first: a Ctrl-C while the command starts up gives one line, not a traceback (_startup)
+from . import _startup, tls  # noqa: F401
 from ._version import __version__
 from .approx.compare import Comparison, MethodResult, compare
 from .approx.eiv import (

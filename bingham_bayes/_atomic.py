@@ -22,13 +22,79 @@ Examples
 from __future__ import annotations
 
 import os
+import re
+import socket
 import stat
 import tempfile
+import zlib
 from pathlib import Path
 
 __all__ = ["AtomicFiles", "write_bytes", "write_text", "dir_problem", "file_problem"]
 
 _TMP_SUFFIX = ".tmp"
+_BAK_SUFFIX = ".bak"
+# bytes a temporary name adds to its target's: "." + "." + 8 + "-" + pid + "-" + 8 + ".tmp"
+_TEMP_EXTRA = 2 + 8 + 1 + 10 + 1 + 8 + len(_TMP_SUFFIX)
+
+
+def _owner_tag() -> str:
+    """``<host>-<pid>``: which process on which machine a temporary file belongs to."""
+    host = zlib.crc32(socket.gethostname().encode("utf-8", "replace")) & 0xFFFFFFFF
+    return f"{host:08x}-{os.getpid()}"
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # exists, owned by someone else (or cannot tell: keep the file)
+    return True
+
+
+def remove_stale_temps(target: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries and backups of ``target`` left by a process that has died.
+
+    A process killed while writing (SIGKILL, a power cut: nothing runs on the way out)
+    leaves ``.<name>.<host>-<pid>-<random>.tmp`` (or ``.bak``) beside the target. Those
+    of this machine whose process no longer exists are removed; those of a live process
+    or another machine are left alone.
+
+    Parameters
+    ----------
+    target : str or path-like
+        The final path whose leftovers to remove.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
+    key = Path(os.path.abspath(target))
+    host = _owner_tag().split("-")[0]
+    pattern = re.compile(
+        re.escape(f".{key.name}.") + r"([0-9a-f]{8})-(\d+)-[A-Za-z0-9_]+"
+        + f"({re.escape(_TMP_SUFFIX)}|{re.escape(_BAK_SUFFIX)})$"
+    )
+    removed = []
+    try:
+        entries = list(os.scandir(key.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.fullmatch(entry.name)
+        if m is None or m.group(1) != host or _pid_alive(int(m.group(2))):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            pass
+    return removed
 
 
 def _umask() -> int:
@@ -78,7 +144,8 @@ class AtomicFiles:
         Returns
         -------
         pathlib.Path
-            An empty file in the target's folder, named ``.<name>.<random>.tmp``; write
+            An empty file in the target's folder, named ``.<name>.<host>-<pid>-<random>.tmp``
+        (leftovers of a process that died are removed first: :func:`remove_stale_temps`); write
             it (any writer that takes a path; pass the format explicitly to writers that
             guess it from the suffix, e.g. ``savefig(..., format="png")``).
 
@@ -107,7 +174,9 @@ class AtomicFiles:
             for d in reversed(missing):
                 d.mkdir()
                 self._created_dirs.append(d)
-        fd, name = tempfile.mkstemp(dir=parent, prefix=f".{key.name}.", suffix=_TMP_SUFFIX)
+        remove_stale_temps(key)
+        fd, name = tempfile.mkstemp(dir=parent, prefix=f".{key.name}.{_owner_tag()}-",
+                                    suffix=_TMP_SUFFIX)  # fmt: skip
         os.close(fd)
         tmp = Path(name)
         try:
@@ -213,7 +282,8 @@ def _backup(key: Path) -> Path | None:
     """Hard-link an existing target to a hidden name so a failed group can restore it."""
     if not key.exists() and not key.is_symlink():
         return None
-    fd, name = tempfile.mkstemp(dir=key.parent, prefix=f".{key.name}.", suffix=".bak")
+    fd, name = tempfile.mkstemp(dir=key.parent, prefix=f".{key.name}.{_owner_tag()}-",
+                                suffix=_BAK_SUFFIX)  # fmt: skip
     os.close(fd)
     os.unlink(name)
     try:
@@ -281,6 +351,16 @@ def write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8") -
     return write_bytes(path, text.encode(encoding))
 
 
+def _name_max(folder: Path) -> int:
+    while True:
+        try:
+            return int(os.pathconf(folder, "PC_NAME_MAX"))
+        except (OSError, ValueError, AttributeError):
+            if folder == folder.parent:
+                return 255
+            folder = folder.parent
+
+
 def _probe(folder: Path) -> str | None:
     """Try to create and remove a temporary file in ``folder``; the reason if it fails."""
     try:
@@ -307,7 +387,22 @@ def dir_problem(path: str | os.PathLike, *, create: bool = True) -> str | None:
     str or None
         A short reason (e.g. ``"is a file, not a folder"``), or ``None``.
     """
-    p = Path(path)
+    try:
+        return _dir_problem(Path(path), create)
+    except OSError as exc:  # e.g. a name too long for the file system
+        return _os_reason(exc, path)
+
+
+def _os_reason(exc: OSError, path) -> str:
+    import errno
+
+    if exc.errno == errno.ENAMETOOLONG:
+        longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
+        return f"a name in this path is too long for the file system ({longest} bytes)"
+    return f"cannot use this path ({exc.strerror or exc})"
+
+
+def _dir_problem(p: Path, create: bool) -> str | None:
     if p.exists():
         if not p.is_dir():
             return "is a file, not a folder"
@@ -337,7 +432,17 @@ def file_problem(path: str | os.PathLike) -> str | None:
     str or None
         A short reason, or ``None``.
     """
-    p = Path(path)
+    try:
+        return _file_problem(Path(path))
+    except OSError as exc:  # e.g. a name too long for the file system
+        return _os_reason(exc, path)
+
+
+def _file_problem(p: Path) -> str | None:
+    n, limit = len(os.fsencode(p.name)), _name_max(p.parent)
+    if n + _TEMP_EXTRA > limit:  # the file is written under a longer temporary name first
+        return (f"the name is too long for the file system ({n} bytes; at most "
+                f"{limit - _TEMP_EXTRA} here, with the temporary name it is written under)")
     if p.is_dir():
         return "is a folder, not a file"
     parent = p.parent

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import shlex
+import stat
 from pathlib import Path
 
 __all__ = ["CLIError"]
@@ -101,6 +103,70 @@ def forgetting_factor(text: str) -> float:
     if not 0.0 < v <= 1.0:
         raise argparse.ArgumentTypeError(f"must lie in (0, 1]; got {text}")
     return v
+
+
+def path_text(text: str) -> str:
+    """Return a file or folder name as given; refuse the empty one (the current folder)."""
+    if text == "":
+        raise argparse.ArgumentTypeError("must not be empty (give a name; '.' is the current "
+                                         "folder)")  # fmt: skip
+    if "\0" in text:
+        raise argparse.ArgumentTypeError("must not contain a NUL character")
+    return text
+
+
+class Terminated(BaseException):
+    """The process received SIGTERM or SIGHUP: unwind (temporary files are removed)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+# ---------------------------------------------------------------------- inputs
+_NOT_REGULAR = (
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def os_reason(exc: OSError, path: str | os.PathLike) -> str:
+    """Plain words for an ``OSError`` about ``path`` (a name too long says how long)."""
+    import errno
+
+    if exc.errno == errno.ENAMETOOLONG:
+        longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
+        try:
+            limit = os.pathconf(".", "PC_NAME_MAX")
+        except (OSError, ValueError, AttributeError):
+            limit = 255
+        if longest > limit:
+            return (f"a name in this path is too long for the file system ({longest} bytes; "
+                    f"at most {limit})")  # fmt: skip
+        return f"the path is too long for the file system ({len(os.fsencode(path))} bytes)"
+    return exc.strerror or str(exc)
+
+
+def check_input_file(path: Path, where: str, expected: str) -> None:
+    """Refuse an input that is missing, a folder, or not a regular file -- before reading.
+
+    A named pipe, a device or a socket would block or never end when read whole, so only
+    regular files (or links to them) are read. ``where`` starts the message (the option
+    or the path as the user wrote it); ``expected`` says what the input should be.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise CLIError(f"{where}: no such file ({expected})") from None
+    except OSError as exc:
+        raise CLIError(f"{where}: cannot read ({os_reason(exc, path)})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise CLIError(f"{where}: is a folder; {expected}")
+    for test, what in _NOT_REGULAR:
+        if test(st.st_mode):
+            raise CLIError(f"{where}: is {what}, not a regular file; {expected}")
 
 
 # ---------------------------------------------------------------------- outputs

@@ -19,6 +19,7 @@ from ._cli_common import (
     check_output_dir,
     int_at_least,
     nonnegative,
+    path_text,
     real,
     run_provenance,
 )
@@ -35,7 +36,8 @@ def add_parsers(sub) -> None:
                           description="Simulate the thesis's Tab. 7.1 motor and identify it "
                           "with PMLSM-RGTLS under the thesis's eq. 7.26 prior, then check the "
                           "intervals' coverage on fresh records of the same motor.")  # fmt: skip
-    demo.add_argument("--seed", type=int_at_least(0), default=0, help="simulation seed")
+    demo.add_argument("--seed", type=int_at_least(0), default=0,
+                      help="simulation seed (default 0)")
     demo.add_argument("--samples", type=int_at_least(7), default=_DEMO_SAMPLES,
                       help="simulated samples (first half identifies, second half validates; "
                       f"default {_DEMO_SAMPLES}, 3 s of motor time)")
@@ -45,7 +47,7 @@ def add_parsers(sub) -> None:
     demo.add_argument("--check-records", type=int_at_least(0), default=20, metavar="K",
                       help="fresh records on which the intervals' coverage is checked "
                       "(default 20; 0 skips the check)")
-    demo.add_argument("--output", default="demo_output", metavar="DIR",
+    demo.add_argument("--output", default="demo_output", metavar="DIR", type=path_text,
                       help="folder for summary.json and the plots (default demo_output)")
     demo.add_argument("--no-plots", action="store_true")
     demo.add_argument("--no-progress", action="store_true")
@@ -55,9 +57,11 @@ def add_parsers(sub) -> None:
                            description="Bingham distribution demo: normaliser, exact "
                            "sampling, maximum-likelihood fit.")  # fmt: skip
     bdemo.add_argument("--concentrations", type=real, nargs="+", default=[-60.0, -10.0, 0.0],
-                       metavar="X", help="diagonal of the concentration matrix (d >= 2 numbers)")
-    bdemo.add_argument("--n", type=int_at_least(1), default=100_000, help="number of samples")
-    bdemo.add_argument("--seed", type=int_at_least(0), default=0)
+                       metavar="X", help="diagonal of the concentration matrix (d >= 2 numbers; "
+                       "default -60 -10 0)")
+    bdemo.add_argument("--n", type=int_at_least(1), default=100_000,
+                       help="number of samples (default 100000)")
+    bdemo.add_argument("--seed", type=int_at_least(0), default=0, help="seed (default 0)")
     bdemo.set_defaults(func=_bingham_demo)
 
 

@@ -11,9 +11,12 @@ none of them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,12 +25,14 @@ import numpy as np
 from ._cli_common import (
     CLIError,
     Parser,
+    check_input_file,
     check_output_dir,
     check_output_file,
     forgetting_factor,
     int_at_least,
     nonnegative,
     open_fraction,
+    path_text,
     positive,
     real,
     run_provenance,
@@ -113,12 +118,12 @@ def _normal_prior(mean, cov, where: str):
         raise CLIError(f"{where}: {exc}") from None
 
 
+_PRIOR_JSON = '{"mean": [4 numbers], "cov": [[4 x 4]] or [4 variances]}'
+
+
 def _read_prior_file(path: Path):
     where = f"--prior {path}"
-    if not path.exists():
-        raise CLIError(f"{where}: no such file (--prior takes flat, table-7.1 or a file)")
-    if path.is_dir():
-        raise CLIError(f"{where}: is a folder, not a prior file")
+    check_input_file(path, where, "--prior takes flat, table-7.1 or a JSON or NPZ file")
     allowed = {"mean", "cov"}
     if path.suffix.lower() == ".npz":
         from .pmlsm.io import _npz_array, _open_npz
@@ -142,8 +147,12 @@ def _read_prior_file(path: Path):
         except UnicodeDecodeError:
             raise CLIError(f"{where}: not UTF-8 text; a prior file is JSON or NPZ") from None
         except json.JSONDecodeError as exc:
-            expected = '{"mean": [4 numbers], "cov": [[4 x 4]] or [4 variances]}'
-            raise CLIError(f"{where}: not valid JSON ({exc}); expected {expected}") from None
+            raise CLIError(f"{where}: not valid JSON ({exc}); expected {_PRIOR_JSON}") from None
+        except RecursionError:
+            raise CLIError(f"{where}: its JSON is nested too deeply to read; expected "
+                           f"{_PRIOR_JSON}") from None  # fmt: skip
+        except OSError as exc:
+            raise CLIError(f"{where}: cannot read ({exc.strerror or exc})") from None
         if not isinstance(data, dict) or set(data) != allowed:
             got = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise CLIError(f"{where}: must hold a JSON object with exactly the keys 'mean' and "
@@ -224,7 +233,8 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     cb, close = _progress_bar(n, progress)
     t0 = time.perf_counter()
     try:
-        res = identify(rec, joint=joint, progress=cb, **kw)
+        with _no_overflow(rec, source):
+            res = identify(rec, joint=joint, progress=cb, **kw)
     except ValueError as exc:
         raise CLIError(f"{source}: {_explain_failure(exc, prior)}") from None
     finally:
@@ -233,10 +243,72 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     return _Identified(res, res.joint, res.joint_error if joint else None, wall)
 
 
+# numpy's floating-point warnings: a number left double precision (inf or nan follows)
+_FP_WARNINGS = r"(overflow|underflow|invalid value|divide by zero) encountered"
+
+
+# magnitudes beyond which a record's numbers are taken to be in a wrong unit: their
+# squares and products of a few still fit in double precision (about 1e-308 to 1e308)
+_TINY, _HUGE = 1e-100, 1e100
+
+
+@contextlib.contextmanager
+def _no_overflow(rec, source: str):
+    """Refuse, in plain words, a record whose numbers leave double precision.
+
+    A unit off by many orders of magnitude (``--Ts 1e-300``, a cell of 1e300) makes the
+    synthesized measurements overflow: numpy's floating-point warnings become the error,
+    raised at the first such operation. A division by zero (or an overflow) in Python's
+    own arithmetic is the record's fault only when one of its numbers is that extreme;
+    otherwise it is a bug and keeps its traceback.
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=_FP_WARNINGS, category=RuntimeWarning)
+            yield
+    except (RuntimeWarning, ArithmeticError) as exc:
+        extreme = _extreme_numbers(rec)
+        if isinstance(exc, ArithmeticError) and not extreme:
+            raise
+        what = "a division by zero" if isinstance(exc, ZeroDivisionError) else str(exc)
+        msg = f"{source}: the numbers leave double precision during the identification ({what})"
+        if extreme:
+            msg += (f": {'; '.join(extreme)} -- many orders of magnitude away from a motor's; "
+                    "check the unit (--Ts in s, --pole-pitch in mm, --noise-cov in A^2, V^2, "
+                    "mm^2; the columns in A, V, mm)")  # fmt: skip
+        raise CLIError(msg) from None
+
+
+def _extreme_numbers(rec) -> list[str]:
+    """Describe the numbers of the record of magnitude outside [1e-100, 1e100] (not zeros)."""
+    def extreme(v) -> bool:
+        return v != 0 and not _TINY <= abs(v) <= _HUGE
+
+    out = []
+    if extreme(rec.T_s):
+        out.append(f"T_s = {rec.T_s:.3g} s (--Ts or the file's)")
+    if rec.pole_pitch is not None and extreme(rec.pole_pitch):
+        out.append(f"pole pitch {rec.pole_pitch:.3g} mm (--pole-pitch or the file's)")
+    names = ("i_d", "i_q", "u_d", "u_q", "l")
+    var = np.diag(rec.noise_cov)
+    bad = [f"{c} {v:.3g}" for c, v in zip(names, var, strict=True) if extreme(v)]
+    if bad:
+        out.append(f"noise variance of {', '.join(bad)} (--noise-cov or the file's)")
+    for c in names:
+        x = np.abs(np.asarray(getattr(rec, c), dtype=float))
+        k = int(np.argmax(x))
+        if x[k] > _HUGE:
+            out.append(f"{c} of magnitude {x[k]:.3g} at sample {k}")
+    return out
+
+
 def _explain_failure(exc: ValueError, prior: _Prior) -> str:
     """Return the package's message with its argument names replaced by the options'."""
     msg = str(exc)
     msg = msg.replace("`noise_cov`", "the noise covariance (--noise-cov or the file's)")
+    for k, axis in (("1", "d-axis voltage equation (u_d)"), ("2", "q-axis voltage equation (u_q)")):
+        msg = msg.replace(f"`Sigma_{k}`", f"the noise covariance of the {axis}, synthesized "
+                          "from the noise covariance (--noise-cov or the file's),")  # fmt: skip
     if prior.normal is None:
         msg = msg.replace(
             "pass a proper `prior`",
@@ -272,9 +344,14 @@ def _validate_theta(theta, rec_val, skip: int):
                       f"(L_d = {th[0]:.4g} H, L_q = {th[1]:.4g} H), so there is no motor "
                       "model to simulate the currents with")  # fmt: skip
     try:
-        return validate(th, rec_val, skip=skip), None
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=_FP_WARNINGS, category=RuntimeWarning)
+            return validate(th, rec_val, skip=skip), None
     except ValueError as exc:
         return None, f"not validated: {exc}"
+    except (RuntimeWarning, ArithmeticError) as exc:
+        return None, (f"not validated: simulating the currents with this estimate leaves "
+                      f"double precision ({exc or 'a division by zero'})")  # fmt: skip
 
 
 def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, output: Path,
@@ -478,23 +555,26 @@ def add_parser(sub) -> None:
     sim = pms.add_parser("simulate", help="write a simulated Tab. 7.1 record (CSV or NPZ)",
                          description="Write a simulated record of the thesis's Tab. 7.1 "
                          "motor: FILE.csv with FILE.json beside it, or FILE.npz.")  # fmt: skip
-    sim.add_argument("--output", required=True, metavar="FILE",
+    sim.add_argument("--output", required=True, metavar="FILE", type=path_text,
                      help="FILE.csv (+ FILE.json) or FILE.npz; its folder must exist")
-    sim.add_argument("--seed", type=int_at_least(0), default=0)
-    sim.add_argument("--samples", type=int_at_least(3), default=10001)
+    sim.add_argument("--seed", type=int_at_least(0), default=0,
+                     help="seed of the inputs and the noise (default 0)")
+    sim.add_argument("--samples", type=int_at_least(3), default=10001,
+                     help="number of samples (default 10001: 0.5 s at T_s = 50 us)")
     sim.add_argument("--noise-scale", type=nonnegative, default=1.0,
-                     help="factor on the eq. 7.25 noise covariance")
+                     help="factor on the eq. 7.25 noise covariance (default 1)")
     sim.add_argument("--T-u", dest="T_u", type=positive, default=T_U_IDENT, metavar="SECONDS",
-                     help="hold period of the random voltages [s] (eq. 7.24)")
+                     help=f"hold period of the random voltages [s] (eq. 7.24; default "
+                     f"{T_U_IDENT:g})")
     sim.set_defaults(func=pmlsm_simulate)
 
     idf = pms.add_parser("identify", help="identify [L_d, L_q, R, Psi_PM] from a record",
                          description=IDENTIFY_DESCRIPTION, formatter_class=raw)  # fmt: skip
-    idf.add_argument("data", metavar="DATA",
+    idf.add_argument("data", metavar="DATA", type=path_text,
                      help="record: CSV (columns i_d,i_q,u_d,u_q,l [A,A,V,V,mm]) or NPZ")
-    idf.add_argument("--output", required=True, metavar="DIR",
+    idf.add_argument("--output", required=True, metavar="DIR", type=path_text,
                      help="folder for summary.json and the plots (created if missing)")
-    idf.add_argument("--prior", default=None, metavar="flat|table-7.1|FILE",
+    idf.add_argument("--prior", default=None, metavar="flat|table-7.1|FILE", type=path_text,
                      help="prior over [L_d, L_q, R, Psi_PM] (default flat; see above)")
     idf.add_argument("--Ts", type=positive, default=None, metavar="SECONDS",
                      help="sampling period [s] (overrides the file)")
@@ -513,7 +593,7 @@ def add_parser(sub) -> None:
     idf.add_argument("--form", choices=("midpoint", "euler"), default="midpoint",
                      help="synthesized-measurement form (default midpoint)")
     idf.add_argument("--record-every", type=int_at_least(0), default=50, metavar="N",
-                     help="trajectory period [samples] (0: only the end)")
+                     help="trajectory period [samples] (0: only the end; default 50)")
     idf.add_argument("--validation-split", type=open_fraction, default=0.3, metavar="F",
                      help="fraction held out at the end for validation (default 0.3)")
     idf.add_argument("--no-plots", action="store_true")
@@ -563,10 +643,12 @@ def _read_record(path: Path, args: argparse.Namespace):
     from .pmlsm import io
     from .pmlsm.model import as_noise_cov
 
-    if not path.exists():
-        raise CLIError(f"{path}: no such file (DATA is a CSV or NPZ record)")
-    if path.is_dir():
-        raise CLIError(f"{path}: is a folder; DATA is a CSV or NPZ record file")
+    check_input_file(path, str(path), "DATA is a CSV or NPZ record file")
+    csv = path.suffix.lower() != ".npz"
+    if csv and os.path.lexists(io.sidecar_path(path)) and io.sidecar_path(path) != path:
+        side = io.sidecar_path(path)
+        check_input_file(side, str(side), f"the metadata of {path.name} is read from a JSON "
+                         "file of this name (rename it, or pass the metadata as options)")
     noise = None
     if args.noise_cov is not None:
         try:
@@ -576,18 +658,23 @@ def _read_record(path: Path, args: argparse.Namespace):
                            ) from None  # fmt: skip
     kw = {"T_s": args.Ts, "pole_pitch": args.pole_pitch, "noise_cov": noise}
     try:
-        if path.suffix.lower() == ".npz":
-            rec = io.read_npz(path, **kw)
-        else:
-            rec = io.read_csv(path, **kw)
+        rec = io.read_csv(path, **kw) if csv else io.read_npz(path, **kw)
     except io.MissingMetadataError as exc:
         raise CLIError(str(exc).replace("pass `T_s`", "pass --Ts SECONDS")) from None
+    except RecursionError:
+        meta = io.sidecar_path(path) if csv else f"{path}: array 'metadata'"
+        raise CLIError(f"{meta}: the metadata JSON is nested too deeply to read") from None
     except OSError as exc:
         raise CLIError(f"{exc.filename or path}: cannot read ({exc.strerror or exc})") from None
     if rec.pole_pitch is None:
         raise CLIError(f"{path}: the pole pitch is unknown; pass --pole-pitch (mm)")
     if rec.noise_cov is None:
         raise CLIError(f"{path}: the noise covariance is unknown; pass --noise-cov (25 numbers)")
+    if not np.any(rec.noise_cov):
+        where = "--noise-cov" if noise is not None else f"{path}: the metadata's noise_cov"
+        raise CLIError(f"{where}: the noise covariance is zero; the identification weighs "
+                       "the equations by the measurement noise, so give the variances of "
+                       "the noisy channels (A^2, V^2, mm^2)")  # fmt: skip
     return rec
 
 

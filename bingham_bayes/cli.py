@@ -42,11 +42,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 
 from . import _cli_common as _common
-from . import _cli_demo, _cli_pmlsm
+from . import _cli_demo, _cli_pmlsm, _startup
 from ._cli_common import CLIError
+from ._version import __version__
 
 __all__ = ["main", "build_parser", "CLIError"]
 
@@ -77,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     """
     raw = argparse.RawDescriptionHelpFormatter
     parser = _common.Parser(prog=_common.PROG, description=_DESCRIPTION, formatter_class=raw)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                        help="print the version and exit")  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=_common.Parser)  # fmt: skip
 
@@ -96,8 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0, or 2 for a refused option or file (one line on stderr). Other
-        exceptions propagate with their traceback.
+        Exit status: 0; 2 for a refused option or file (one line on stderr); 130 after a
+        Ctrl-C and 128 + the signal's number after SIGTERM or SIGHUP (one line on
+        stderr; outputs left as they were); 141 when the reader of stdout has gone.
+        Other exceptions (bugs) propagate with their traceback.
 
     Examples
     --------
@@ -118,7 +124,20 @@ def main(argv: list[str] | None = None) -> int:
     >>> status, len(rec), rec.params == pmlsm.PMLSMParams.table_7_1(), seeds
     (0, 201, True, {'simulation': 3})
     """
-    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        with _TerminationUnwinds():
+            _startup.release()  # from here on a Ctrl-C is a KeyboardInterrupt caught below
+            return _run(list(sys.argv[1:] if argv is None else argv))
+    except KeyboardInterrupt:
+        print(f"{_common.PROG}: interrupted", file=sys.stderr)
+        return 130
+    except _common.Terminated as exc:
+        name = signal.Signals(exc.signum).name
+        print(f"{_common.PROG}: stopped by {name}; no output was changed", file=sys.stderr)
+        return 128 + exc.signum
+
+
+def _run(argv: list[str]) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -131,9 +150,6 @@ def main(argv: list[str] | None = None) -> int:
         msg = " ".join(str(exc).split())  # one line
         print(f"{_common.PROG}: error: {msg}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{_common.PROG}: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # e.g. '| head': the reader has gone, so has the output
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)
@@ -141,3 +157,35 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError, AttributeError):
             pass
         return 141
+
+
+class _TerminationUnwinds:
+    """Turn SIGTERM / SIGHUP into :class:`~bingham_bayes._cli_common.Terminated` meanwhile.
+
+    Python's default ends the process on the spot, leaving the temporary files of an
+    output half-written; raised as an exception, the writers' clean-up runs (the folder
+    stays as it was). The previous handlers come back on exit.
+    """
+
+    _SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+    def __enter__(self):
+        self._old = {}
+        for sig in self._SIGNALS:
+            try:
+                self._old[sig] = signal.signal(sig, self._raise)
+            except (ValueError, OSError):  # not the main thread: leave the defaults
+                pass
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise _common.Terminated(signum)
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            try:
+                signal.signal(sig, old)
+            except (ValueError, OSError):
+                pass
+        return False
