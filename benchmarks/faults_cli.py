@@ -13,11 +13,20 @@ folder, and is classified:
 * ``wrong`` -- anything else (a traceback, a success where a refusal is right or the
   reverse, a message that names neither option nor path, a changed folder).
 
+* ``stopped`` -- for a SIGTERM sent while the outputs are written: exit status 143, one
+  line on stderr naming the signal, the folder byte-for-byte as before (no temporaries).
+
+A case that runs longer than ``CASE_LIMIT_S`` is stopped (SIGALRM) and counted ``wrong``
+(a hang).
+
 Classes: bad options, bad / malformed / truncated / binary / directory inputs, unwritable
 and file-as-folder outputs, write failures injected half-way (a folder where a file must
 go found only at the rename, a full disk while writing, a failing plot, a failing
-rename), and short or weakly excited records (where a result or a clear refusal are both
-right). Usage::
+rename), short or weakly excited records (where a result or a clear refusal are both
+right), and ``hostile`` inputs (empty names and names too long for the file system,
+JSON nested 100,000 deep, FIFOs and devices as inputs, numbers that leave double
+precision, a zero noise covariance, SIGTERM while writing, the leftovers of a killed
+run; ``--version`` and ``--help``). Usage::
 
     python benchmarks/faults_cli.py            # -> benchmarks/results/faults_cli.json
     python benchmarks/faults_cli.py --only short --verbose
@@ -33,6 +42,7 @@ import json
 import os
 import platform
 import shlex
+import signal
 import sys
 import tempfile
 import time
@@ -59,7 +69,9 @@ from bingham_bayes.pmlsm import (  # noqa: E402
     write_npz,
 )
 
-CLASSES = ("options", "inputs", "outputs", "partial", "short", "good")
+CLASSES = ("options", "inputs", "outputs", "partial", "short", "good", "hostile")
+VERDICTS = ("ok", "clear error", "stopped", "wrong")
+CASE_LIMIT_S = 120  # longer is a hang
 
 
 @dataclass
@@ -73,6 +85,7 @@ class Case:
     must: list[str] = field(default_factory=list)  # words the message must hold
     setup: Callable[[Path], None] | None = None
     inject: Callable[[Path], contextlib.AbstractContextManager] | None = None
+    chdir: bool = False  # run in the case's folder (where an empty name would write)
 
 
 # ---------------------------------------------------------------------- fixtures
@@ -669,6 +682,139 @@ def _good() -> list[Case]:
     ]  # fmt: skip
 
 
+# ---------------------------------------------------------------------- hostile
+class Unprotected(Exception):
+    """SIGTERM would have ended the process on the spot, leaving its temporary files."""
+
+
+def sigterm_on_second_plot(w: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    real = Figure.savefig
+    calls = {"n": 0}
+
+    def savefig(self, *args, **kwargs):
+        calls["n"] += 1
+        out = real(self, *args, **kwargs)
+        if calls["n"] == 2:
+            if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+                raise Unprotected(f"temporaries then left: {_temporaries(w)}")
+            signal.raise_signal(signal.SIGTERM)
+        return out
+
+    return mock.patch.object(Figure, "savefig", savefig)
+
+
+def fifo(name: str):
+    return lambda w: os.mkfifo(w / name)
+
+
+def dead_process_leftover(w: Path) -> None:
+    """A temporary file of a process that died (SIGKILL) in the output folder."""
+    import subprocess
+
+    pid = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                             capture_output=True, text=True, check=True).stdout)  # fmt: skip
+    tag = getattr(_atomic, "_owner_tag", lambda: "00000000-0")().split("-")[0]
+    (w / "out").mkdir()
+    (w / "out" / f".summary.json.{tag}-{pid}-abcdefgh.tmp").write_text("half")
+
+
+def _hostile() -> list[Case]:
+    rec = lambda w: good_csv(w)  # noqa: E731
+    idf = [*ID, "{w}/rec.csv", "--output", "{w}/out", *FAST]
+    long = "a" * 300
+    deep = "[" * 100_000 + "]" * 100_000
+    zero = ["0"] * 25
+    tiny = [str(1e-300 * x) for x in np.eye(5).ravel()]
+    demo = ["demo", "--samples", "2001", "--check-records", "0", "--no-plots", "--no-progress"]
+
+    def deep_sidecar(w):
+        good_csv(w)
+        (w / "rec.json").write_text(deep)
+
+    def big_cell(column):
+        def setup(w):
+            p = good_csv(w)
+            lines = p.read_text().splitlines()
+            k = lines[0].split(",").index(column)
+            cells = lines[4].split(",")
+            cells[k] = "1e300"
+            lines[4] = ",".join(cells)
+            p.write_text("\n".join(lines) + "\n")
+
+        return setup
+
+    def zero_sidecar_cov(meta):
+        meta["noise_cov"] = [[0.0] * 5 for _ in range(5)]
+
+    cases = [
+        Case("--version", "hostile", ["--version"], "ok", []),
+        Case("simulate --help", "hostile", ["pmlsm", "simulate", "--help"], "ok", []),
+        Case("identify --output ''", "hostile", [*ID, "{w}/rec.csv", "--output", "", *FAST],
+             "error", ["--output", "empty"], rec, chdir=True),
+        Case("simulate --output ''", "hostile", ["pmlsm", "simulate", "--output", ""], "error",
+             ["--output"], chdir=True),
+        Case("demo --output ''", "hostile", [*demo, "--output", ""], "error",
+             ["--output", "empty"], chdir=True),
+        Case("identify DATA ''", "hostile", [*ID, "", "--output", "{w}/out", *FAST], "error",
+             ["DATA"], chdir=True),
+        Case("identify --prior ''", "hostile", [*idf, "--prior", ""], "error", ["--prior"], rec,
+             chdir=True),
+        Case("identify --output 300-byte name", "hostile",
+             [*ID, "{w}/rec.csv", "--output", "{w}/" + long, *FAST], "error",
+             ["--output", "too long"], rec),
+        Case("identify DATA 300-byte name", "hostile",
+             [*ID, "{w}/" + long + ".csv", "--output", "{w}/out", *FAST], "error", ["too long"]),
+        Case("identify --prior 300-byte name", "hostile", [*idf, "--prior", "{w}/" + long],
+             "error", ["--prior", "too long"], rec),
+        Case("simulate --output 300-byte name", "hostile",
+             ["pmlsm", "simulate", "--output", "{w}/" + long + ".csv"], "error",
+             ["--output", "too long"]),
+        Case("simulate --output 244-byte name (its temporary name is longer)", "hostile",
+             ["pmlsm", "simulate", "--output", "{w}/" + "b" * 240 + ".npz"], "error",
+             ["--output", "too long"]),
+        Case("demo --output 300-byte name", "hostile", [*demo, "--output", "{w}/" + long],
+             "error", ["--output", "too long"]),
+        Case("--prior JSON nested 100000 deep", "hostile", [*idf, "--prior", "{w}/p.json"],
+             "error", ["--prior", "nested"], both(rec, text_file("p.json", deep))),
+        Case("sidecar JSON nested 100000 deep", "hostile", idf, "error",
+             ["{w}/rec.json", "nested"], deep_sidecar),
+        Case("NPZ metadata nested 100000 deep", "hostile",
+             [*ID, "{w}/bad.npz", "--output", "{w}/out", *FAST], "error", ["{w}/bad.npz"],
+             npz_arrays(metadata=np.array(deep))),
+        Case("--Ts 1e-300", "hostile", [*idf, "--Ts", "1e-300"], "error", ["--Ts", "1e-300"],
+             rec),
+        Case("--pole-pitch 1e-300", "hostile", [*idf, "--pole-pitch", "1e-300"], "error",
+             ["--pole-pitch", "1e-300"], rec),
+        Case("--noise-cov 1e-300 I", "hostile", [*idf, "--noise-cov", *tiny], "error",
+             ["--noise-cov", "1e-300"], rec),
+        Case("--noise-cov all zeros", "hostile", [*idf, "--noise-cov", *zero], "error",
+             ["--noise-cov", "zero"], rec),
+        Case("sidecar noise_cov all zeros", "hostile", idf, "error", ["noise_cov", "is zero"],
+             csv_with_sidecar(zero_sidecar_cov)),
+        *[Case(f"a 1e300 cell in {c}", "hostile", idf, "error", [c, "1e+300"], big_cell(c))
+          for c in ("i_d", "i_q", "u_d", "u_q", "l")],
+        Case("DATA is a FIFO", "hostile", [*ID, "{w}/f.csv", "--output", "{w}/out", *FAST],
+             "error", ["{w}/f.csv", "FIFO"], fifo("f.csv")),
+        Case("sidecar is a FIFO", "hostile", idf, "error", ["{w}/rec.json", "FIFO"],
+             both(rec, lambda w: (w / "rec.json").unlink(), fifo("rec.json"))),
+        Case("--prior is a FIFO", "hostile", [*idf, "--prior", "{w}/p.json"], "error",
+             ["--prior", "FIFO"], both(rec, fifo("p.json"))),
+        Case("DATA is /dev/null", "hostile", [*ID, "/dev/null", "--output", "{w}/out", *FAST],
+             "error", ["/dev/null"]),
+        Case("SIGTERM while the second plot is written", "hostile",
+             [*ID, "{w}/rec.csv", "--no-progress", "--output", "{w}/out"], "stopped", [],
+             both(rec, old_output()), sigterm_on_second_plot),
+        Case("a later run, beside a killed run's temporary file", "hostile", idf, "ok", [],
+             both(rec, dead_process_leftover)),
+    ]  # fmt: skip
+    return cases
+
+
 # ---------------------------------------------------------------------- running
 def _snapshot(folder: Path) -> dict[str, bytes | None]:
     out = {}
@@ -693,7 +839,9 @@ def run_case(case: Case, work: Path) -> dict:
     escaped = None
     t0 = time.perf_counter()
     inject = case.inject(work) if case.inject is not None else contextlib.nullcontext()
-    with inject, contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    cwd = contextlib.chdir(work) if case.chdir else contextlib.nullcontext()
+    with cwd, _time_limit(), inject, contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err):
         try:
             rc = cli.main(argv)
         except SystemExit as exc:  # not expected: main returns its status
@@ -707,6 +855,14 @@ def run_case(case: Case, work: Path) -> dict:
     problems = []
     if escaped is not None:
         problems.append(f"traceback: {escaped}")
+    elif case.expect == "stopped":
+        if rc != 128 + signal.SIGTERM:
+            problems.append(f"exit status {rc!r} after SIGTERM")
+        if len(lines) != 1 or "SIGTERM" not in lines[-1] or "Traceback" in err.getvalue():
+            problems.append("not one line naming SIGTERM on stderr")
+        if after != before or temps:
+            problems.append(f"folder changed: {sorted(set(after) ^ set(before))[:6]}")
+        verdict = "stopped"
     elif rc == 0:
         if case.expect == "error":
             problems.append("succeeded where a refusal is right")
@@ -747,8 +903,31 @@ def run_case(case: Case, work: Path) -> dict:
             "message": lines[-1] if lines else None, "wall_s": round(wall, 3)}  # fmt: skip
 
 
+class Hang(BaseException):
+    """The case ran past ``CASE_LIMIT_S``."""
+
+
+@contextlib.contextmanager
+def _time_limit():
+    """Stop a case that hangs (a read that never returns) with SIGALRM."""
+    if not hasattr(signal, "SIGALRM"):
+        yield
+        return
+
+    def alarm(signum, frame):
+        raise Hang(f"still running after {CASE_LIMIT_S} s (a hang)")
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(CASE_LIMIT_S)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def all_cases() -> list[Case]:
-    return _options() + _inputs() + _outputs() + _partial() + _short() + _good()
+    return _options() + _inputs() + _outputs() + _partial() + _short() + _good() + _hostile()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -768,14 +947,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"[{r['verdict']:>11s}] {r['class']:8s} {r['name']}: "
                       f"{'; '.join(r['problems']) or r['message'] or 'exit 0'}")  # fmt: skip
     counts = {"tried": len(results)}
-    for v in ("ok", "clear error", "wrong"):
+    for v in VERDICTS:
         counts[v] = sum(r["verdict"] == v for r in results)
     by_class = {}
     for k in CLASSES:
         rs = [r for r in results if r["class"] == k]
         if rs:
             by_class[k] = {"tried": len(rs)}
-            for v in ("ok", "clear error", "wrong"):
+            for v in VERDICTS:
                 by_class[k][v] = sum(r["verdict"] == v for r in rs)
     report = {
         "benchmark": "faults_cli",
@@ -794,10 +973,12 @@ def main(argv: list[str] | None = None) -> int:
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(report, indent=1) + "\n")
     print(f"tried {counts['tried']}: ok {counts['ok']}, clear error {counts['clear error']}, "
-          f"wrong {counts['wrong']} ({report['wall_s']} s) -> {args.output}")  # fmt: skip
+          f"stopped {counts['stopped']}, wrong {counts['wrong']} ({report['wall_s']} s) -> "
+          f"{args.output}")  # fmt: skip
     for k, c in by_class.items():
         print(f"  {k:8s} tried {c['tried']:3d}  ok {c['ok']:3d}  clear error "
-              f"{c['clear error']:3d}  wrong {c['wrong']:3d}")  # fmt: skip
+              f"{c['clear error']:3d}  stopped {c['stopped']:3d}  "
+              f"wrong {c['wrong']:3d}")  # fmt: skip
     return 0
 
 

@@ -671,10 +671,11 @@ def _read_record(path: Path, args: argparse.Namespace):
     if rec.noise_cov is None:
         raise CLIError(f"{path}: the noise covariance is unknown; pass --noise-cov (25 numbers)")
     if not np.any(rec.noise_cov):
-        where = "--noise-cov" if noise is not None else f"{path}: the metadata's noise_cov"
-        raise CLIError(f"{where}: the noise covariance is zero; the identification weighs "
-                       "the equations by the measurement noise, so give the variances of "
-                       "the noisy channels (A^2, V^2, mm^2)")  # fmt: skip
+        where = ("--noise-cov: the noise covariance" if noise is not None
+                 else f"{path}: the noise covariance of its metadata (noise_cov)")
+        raise CLIError(f"{where} is zero; the identification weighs the equations by the "
+                       "measurement noise, so give the variances of the noisy channels "
+                       "(A^2, V^2, mm^2)")  # fmt: skip
     return rec
 
 

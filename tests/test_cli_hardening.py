@@ -210,7 +210,7 @@ NOISE = [0.12, 0.05, 0, 0, 0, 0.05, 0.12, 0, 0, 0, 0, 0, 5e-4, 3e-4, 0, 0, 0, 3e
     (["--pole-pitch", "1e-300"], ["pole pitch 1e-300 mm (--pole-pitch", "check the unit"]),
     (["--noise-cov", *[str(1e-300 * v) for v in np.eye(5).ravel()]],
      ["noise variance of i_d 1e-300, i_q 1e-300", "(--noise-cov", "check the unit"]),
-    (["--noise-cov", *["0"] * 25], ["--noise-cov", "noise covariance is zero"]),
+    (["--noise-cov", *["0"] * 25], ["--noise-cov: the noise covariance is zero"]),
 ], ids=["--Ts 1e-300", "--pole-pitch 1e-300", "--noise-cov 1e-300 I", "--noise-cov zero"])
 def test_extreme_numbers_are_refused_in_plain_words(extra, words, record, tmp_path, capsys):
     rc, leaked = _run_quietly(["pmlsm", "identify", str(record), "--output",
