@@ -27,7 +27,11 @@ Bad options and bad files are refused before any long work with exit status 2 an
 line on stderr naming the option or the file (and the line or array). Output files are
 written under temporary names and renamed into place only when all of them are
 complete (:mod:`bingham_bayes._atomic`): a failure leaves the output folder as it was.
-Anything else (a bug) shows its traceback.
+Inputs are read only from regular files (a FIFO or a device is refused, never opened).
+A record whose numbers leave double precision (a unit off by many orders of magnitude)
+is refused naming the extreme number. A Ctrl-C (exit status 130, also while the
+command starts up) and SIGTERM or SIGHUP (128 + the signal) end the command with one
+line, the outputs as they were. Anything else (a bug) shows its traceback.
 
 Modules
 -------

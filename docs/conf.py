@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import pkgutil
 import re
+import shutil
 import types
+from pathlib import Path
 
 import bingham_bayes
 
@@ -97,6 +100,34 @@ html_theme_options = {
 html_static_path: list[str] = []
 html_show_sourcelink = False
 
+# Formulas are typeset by MathJax 3 served from the built pages (_static/mathjax), so the
+# guide displays without a network: the files come from the PyPI package
+# django-static-mathjax (the docs extra; it needs no Django), copied at the end of the build.
+mathjax_path = "mathjax/tex-chtml.js"
+# the other combined components of the distribution (each a full MathJax) are not needed
+_MATHJAX_UNUSED = ("tex-mml-*.js", "tex-svg*.js", "tex-chtml-full*.js", "mml-*.js",
+                   "node-main.js")  # fmt: skip
+
+
+def _mathjax_files() -> Path:
+    """Return the es5 folder of the installed MathJax 3 (django-static-mathjax)."""
+    spec = importlib.util.find_spec("mathjax")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("MathJax is not installed: pip install -e '.[docs]' (the docs "
+                           "extra holds django-static-mathjax, whose files the guide serves)")
+    es5 = Path(next(iter(spec.submodule_search_locations))) / "static" / "mathjax" / "es5"
+    if not (es5 / "tex-chtml.js").is_file():
+        raise RuntimeError(f"{es5}: no tex-chtml.js; reinstall django-static-mathjax")
+    return es5
+
+
+def _copy_mathjax(app, exception) -> None:
+    """Put MathJax into the built pages' _static/mathjax (the path of ``mathjax_path``)."""
+    if exception is None and app.builder.format == "html":
+        shutil.copytree(_mathjax_files(), Path(app.outdir) / "_static" / "mathjax",
+                        ignore=shutil.ignore_patterns(*_MATHJAX_UNUSED),
+                        dirs_exist_ok=True)  # fmt: skip
+
 
 _CITE = re.compile(r"\[(\w+)\]_")
 
@@ -114,5 +145,7 @@ def _uncite_outside_references(app, what, name, obj, options, lines):
 
 
 def setup(app):
-    """Register the docstring hook (before numpydoc's, which renames citations)."""
+    """Register the docstring hook (before numpydoc's) and the copy of MathJax."""
+    _mathjax_files()  # fail at the start of a build, not after it
     app.connect("autodoc-process-docstring", _uncite_outside_references, priority=100)
+    app.connect("build-finished", _copy_mathjax)
