@@ -232,7 +232,7 @@ def folder_appears_at_rename(name: str):
 
     @contextlib.contextmanager
     def ctx(w: Path):
-        with mock.patch.object(cli, "_check_output_dir", lambda *a: None):
+        with mock.patch.object(_cli_pmlsm, "check_output_dir", lambda *a: None):
             yield
 
     return ctx
