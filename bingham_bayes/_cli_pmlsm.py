@@ -298,7 +298,7 @@ def _extreme_numbers(rec) -> list[str]:
         x = np.abs(np.asarray(getattr(rec, c), dtype=float))
         k = int(np.argmax(x))
         if x[k] > _HUGE:
-            out.append(f"{c} of magnitude {x[k]:.3g} at sample {k}")
+            out.append(f"{c} of magnitude {x[k]:.3g} at sample {k} (counting from 0)")
     return out
 
 
