@@ -172,6 +172,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
+from ..distributions import _small_sample  # small-sample correction of eiv_normal
 from ..distributions._interface import EIVFallbackWarning, EIVUnavailableError
 from ..distributions.bgtls import BGTLSPosterior
 from ..distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
@@ -379,7 +380,12 @@ def eiv_normal(posterior) -> Normal:
     >>> D = simulate_eiv([1.5], 500, Sigma=np.eye(2), x_cov=[[1.0]], rng=0)
     >>> post = BGTLSPosterior.from_data(D, np.eye(2))
     >>> np.round(eiv_normal(post).std, 4), np.round(post.laplace().std, 4)
-    (array([0.0952]), array([0.0837]))
+    (array([0.0962]), array([0.0837]))
     """
-    mean, cov = _fused(eiv_terms(posterior))
+    terms = eiv_terms(posterior)
+    mean, cov = _fused(terms)
+    # --- small-sample correction (bingham_bayes.distributions._small_sample) ---
+    if terms["prior"] is None:
+        cov = _small_sample.corrected_covariance(posterior, cov)
+    # --- end small-sample correction ---
     return Normal(mean, cov)

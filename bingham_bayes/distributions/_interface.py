@@ -91,7 +91,7 @@ class EIVUnavailableError(ValueError):
     ... except EIVUnavailableError:
     ...     lo, hi = post.interval(0.95, method="laplace")
     >>> np.round(post.map(), 3), np.round(lo, 3), np.round(hi, 3)
-    (array([1.666]), array([1.511]), array([1.82]))
+    (array([1.666]), array([1.509]), array([1.822]))
     """
 
 

@@ -1,0 +1,194 @@
+r"""Small-sample correction of the EIV (sandwich) interval (private).
+
+Why
+---
+The EIV covariance :math:`V = H^{-1} + H^{-1}CH^{-1}` (``approx.eiv``) is first-order:
+it treats the estimated true-regressor moment matrix
+:math:`\hat M_{xx} = m_{xx} - \bar\Sigma_{uu}` as known. The GTLS slope is a ratio
+with :math:`\hat M_{xx}` in the denominator, and at small N and low reliability that
+denominator is itself uncertain: for one Gaussian regressor its relative variance is
+about :math:`2/(N\kappa^2)`, :math:`\kappa = M_{xx}/m_{xx}` the reliability, so the
+standardised error is closer to a Student-t than to a normal (heavy tails, as measured:
+at reliability 0.3, N = 50 the sandwich interval covers 0.92-0.935).
+
+Rule (Satterthwaite, then exact quantiles)
+------------------------------------------
+Treat the denominator as a scaled chi-square with matching relative variance:
+the standardised error of the noisy-regressor coefficients J is Student-t with
+
+.. math:: \nu_0 = \max\big(1, (N_{\rm eff} - m)\,\hat\kappa_+^2\big),
+          \qquad \hat\kappa = 1 - \lambda_{\max}\big(\tilde m_{xx}^{-1}\bar\Sigma_{uu}\big),
+
+:math:`\tilde m_{xx}` the second moments of the noisy regressor columns partialled on
+the error-free ones (centred, for an intercept), :math:`\bar\Sigma_{uu}` their mean
+noise covariance (per-row noise: both weighted by the fit's weights :math:`1/s_i`),
+:math:`\hat\kappa_+ = \max(\hat\kappa, 0)` the smallest estimated reliability. An
+error-free coefficient j (the intercept) is its part given the noisy ones, normal with
+the first-order variance :math:`a_j = V_{jj} - b_j`, plus the propagated part
+:math:`b_j = V_{jJ}V_{JJ}^{-1}V_{Jj}`, which carries the :math:`t_{\nu_0}` tail: its
+quantile is that of :math:`\sqrt{a_j}Z + \sqrt{b_j}T_{\nu_0}` (one-dimensional
+quadrature over the t CDF, 4000 nodes). The corrected covariance is :math:`GVG`,
+:math:`G = \operatorname{diag}(g_j)`, :math:`g_j = q_j / (z_{0.975}\sqrt{V_{jj}})`
+with :math:`q_j` the 97.5 % quantile (:math:`t_{\nu_0,0.975}\sqrt{V_{jj}}` on J): its
+95 % normal interval is exactly these quantiles (at other levels it is the
+variance-scaled approximation; correlations are kept). The correction is of order
+1/(N kappa^2): it vanishes as N grows, for noise-free regressors, and is not applied
+with a Normal prior (a proper prior bounds the tails, and is fused with the
+first-order term unchanged). Deterministic; costs a few microseconds plus one
+quadrature per error-free coefficient.
+
+Measured
+--------
+Line ``y = 1.5 x + 0.5``, ``x ~ N(1, 1)``, error-free intercept, flat prior, 95 %
+intervals; ``common``: the same noise on every row, ``rows``: per-point sds (factors
+uniform in 0.5-1.5); coverage [slope, intercept], corrected default vs first order
+(``python benchmarks/bench_small_sample.py``, 1000 data sets at reliability 0.3,
+N = 50 (SE 0.007), 400 elsewhere (SE 0.011)):
+
+=========== ==== ====== ============== ==============
+reliability N    noise  default        first order
+=========== ==== ====== ============== ==============
+0.3         50   common 0.943, 0.946   0.922, 0.924
+0.3         50   rows   0.963, 0.971   0.940, 0.954
+0.5         50   common 0.962, 0.955   0.945, 0.950
+0.9         50   common 0.945, 0.942   0.930, 0.938
+0.3         500  common 0.945, 0.945   0.940, 0.938
+0.5         200  rows   0.942, 0.938   0.935, 0.935
+0.9         500  rows   0.945, 0.932   0.945, 0.932
+=========== ==== ====== ============== ==============
+
+It is least exact for per-point variances at low reliability and small N, where the
+first-order intercept interval is already conservative (0.954) and the correction
+takes it to 0.971.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import optimize, special, stats
+
+__all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof"]
+
+#: The two-sided level at which the variance inflation matches the Student-t quantile.
+SMALL_SAMPLE_LEVEL = 0.95
+_Z = float(special.ndtri(0.5 + 0.5 * SMALL_SAMPLE_LEVEL))
+#: Degrees of freedom above which no correction is applied (the factor is < 1e-9 off 1).
+_NU_MAX = 1e9
+#: Nodes of the midpoint rule over the Student-t CDF (the exact-coefficient quantiles).
+_T_NODES = 4000
+
+
+def _moments(posterior):
+    """Regressor second moments (m, m), mean noise covariance (m, m) and the row count."""
+    from .bgtls import BGTLSPosterior
+
+    if isinstance(posterior, BGTLSPosterior):
+        if posterior.heteroscedastic:
+            D, S, w = posterior._rows
+            t = np.append(posterior.map(), -1.0)
+            v = w / np.einsum("i,nij,j->n", t, S, t)  # the fit's weights w_i / s_i
+            sv = float(v.sum())
+            X = D[:, :-1]
+            M = (X * v[:, None]).T @ X / sv
+            Suu = np.einsum("n,nij->ij", v, S[:, :-1, :-1]) / sv
+            return M, Suu, float(w.sum())
+        n = float(posterior.effective_samples)
+        Om = posterior.Omega
+        return -2.0 * Om[:-1, :-1] / n, posterior.Sigma[:-1, :-1], n
+    # BTLSPosterior: Omega holds 1/s^2 and the noise is the identity in those units
+    n = float(getattr(posterior, "n_samples", 0) or posterior._n)
+    m = posterior.dim
+    return -2.0 * posterior.Omega[:-1, :-1] / n, np.eye(m), n
+
+
+def dof(posterior) -> float:
+    r"""Degrees of freedom :math:`\nu_0` of the noisy-coefficient block (``inf``: none).
+
+    Parameters
+    ----------
+    posterior : BGTLSPosterior or BTLSPosterior
+        Without a Normal prior.
+
+    Returns
+    -------
+    float
+        :math:`\max(1, (N_{\rm eff} - m)\hat\kappa_+^2)` (module docstring).
+    """
+    M, Suu, n = _moments(posterior)
+    m = M.shape[0]
+    noisy = np.flatnonzero(np.diag(Suu) > 0)
+    exact = np.flatnonzero(np.diag(Suu) <= 0)
+    if noisy.size == 0 or not np.isfinite(n) or n <= m:
+        return math.inf
+    Mj = M[np.ix_(noisy, noisy)]
+    if exact.size:
+        Me = M[np.ix_(exact, exact)]
+        Mje = M[np.ix_(noisy, exact)]
+        try:
+            Mj = Mj - Mje @ np.linalg.solve(Me, Mje.T)
+        except np.linalg.LinAlgError:
+            return math.inf
+    Sj = Suu[np.ix_(noisy, noisy)]
+    try:
+        L = np.linalg.cholesky(0.5 * (Mj + Mj.T))
+    except np.linalg.LinAlgError:
+        kappa = 0.0
+    else:
+        Li = np.linalg.inv(L)
+        kappa = max(0.0, 1.0 - float(np.linalg.eigvalsh(Li @ Sj @ Li.T)[-1]))
+    nu0 = max(1.0, (n - m) * kappa**2)
+    return math.inf if nu0 > _NU_MAX else nu0
+
+
+def _sum_quantile(a: float, b: float, nu0: float, p: float) -> float:
+    r"""Quantile ``p`` of :math:`\sqrt a\,Z + \sqrt b\,T`, Z normal, T Student-t(nu0)."""
+    u = (np.arange(_T_NODES) + 0.5) / _T_NODES  # midpoint rule in the CDF of T
+    T = stats.t.ppf(u, nu0) * math.sqrt(b)
+    sa = math.sqrt(max(a, 0.0))
+
+    def F(x):
+        if sa == 0.0:
+            return float(np.mean(T <= x)) - p
+        return float(np.mean(special.ndtr((x - T) / sa))) - p
+
+    lo = _Z * math.sqrt(a + b) * 0.5
+    hi = float(stats.t.ppf(p, nu0)) * math.sqrt(a + b) * 2.0 + 1e-300
+    return optimize.brentq(F, lo, hi, xtol=1e-12 * hi)
+
+
+def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
+    r"""Return the small-sample corrected EIV covariance :math:`G V G` (module docstring).
+
+    Parameters
+    ----------
+    posterior : BGTLSPosterior or BTLSPosterior
+        Without a Normal prior (the caller applies it there only).
+    cov : numpy.ndarray, shape (m, m)
+        The first-order EIV covariance :math:`V`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m, m)
+        ``cov`` itself where :math:`\nu_0` is infinite.
+    """
+    nu0 = dof(posterior)
+    if not math.isfinite(nu0):
+        return cov
+    _, Suu, _ = _moments(posterior)
+    J = np.flatnonzero(np.diag(Suu) > 0)
+    VJ = cov[:, J]
+    b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
+    d = np.diag(cov)
+    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
+    tq = float(stats.t.ppf(p, nu0))
+    g = np.full(d.size, tq / _Z)
+    for j in np.setdiff1d(np.arange(d.size), J):
+        bj = float(np.clip(b[j], 0.0, d[j]))
+        if bj > 0:
+            g[j] = _sum_quantile(d[j] - bj, bj, nu0, p) / (_Z * math.sqrt(d[j]))
+        else:
+            g[j] = 1.0
+    out = cov * g[:, None] * g[None, :]
+    return 0.5 * (out + out.T)
