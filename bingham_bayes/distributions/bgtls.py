@@ -256,6 +256,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         prior: Normal | ArrayLike | None = None,
         forgetting: float = 1.0,
         intercept: bool = False,
+        scatter: bool = False,
+        scatter_prior: str | tuple = "flat",
     ) -> BGTLSPosterior:
         r"""Posterior from a batch of data.
 
@@ -289,6 +291,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             column of ones is inserted before the output, ``[x, 1, y]``, with zero
             variance in every covariance. The intercept is the last parameter and
             :meth:`update` inserts the ones itself.
+        scatter : bool, optional
+            Also estimate an intrinsic scatter (an unknown extra variance ``sigsqr`` on
+            the output, beside the known measurement errors): returns a
+            :class:`~bingham_bayes.distributions.scatter.ScatterPosterior` (flat
+            ``prior`` and no forgetting only), whose ``scatter`` is the posterior of
+            ``sigsqr`` with ``interval`` and ``upper_bound``.
+        scatter_prior : str or tuple, optional
+            Prior of ``sigsqr`` with ``scatter=True``: ``"flat"`` (default),
+            ``"flat-sd"``, ``("inverse-gamma", a, b)`` or ``("half-normal", scale)``
+            (:func:`~bingham_bayes.distributions.scatter.as_scatter_prior`).
 
         Returns
         -------
@@ -326,6 +338,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        if scatter:  # intrinsic scatter: its own posterior class
+            from .scatter import ScatterPosterior
+
+            if prior is not None:
+                raise ValueError("`prior` must be None with `scatter=True` (flat prior on theta)")
+            if forgetting != 1.0:
+                raise ValueError("`forgetting` must be 1 with `scatter=True`")
+            return ScatterPosterior.from_data(
+                D, Sigma, row_var=row_var, intercept=intercept, scatter_prior=scatter_prior
+            )
         D = _as_data(D, min_rows=0)
         N, n = D.shape
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)

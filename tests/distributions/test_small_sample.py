@@ -1,0 +1,100 @@
+"""The small-sample correction of the default EIV interval (distributions/_small_sample.py).
+
+Independent checks: the degrees of freedom from the raw data by hand (centred moments,
+the noise variance, (N - m) kappa^2); the slope's sd ratio is the Student-t quantile
+ratio; the intercept's 97.5 % quantile is that of sqrt(a) Z + sqrt(b) T, computed here
+by scipy quadrature of the convolution; no correction for noise-free regressors or
+with a Normal prior; the correction tends to 1 as N grows. Statistical (slow): at
+reliability 0.3, N = 50 the default covers slope and intercept within 5 binomial SE of
+0.95 over 1000 data sets (false-failure rate about 6e-7 per coefficient).
+"""
+
+import numpy as np
+import pytest
+from scipy import integrate, optimize, special, stats
+
+from bingham_bayes import BGTLSPosterior, Normal
+from bingham_bayes.approx.eiv import eiv_covariance, eiv_normal
+from bingham_bayes.distributions import _small_sample
+
+Z975 = stats.norm.ppf(0.975)
+
+
+def _line(N, rel, seed, rows=False):
+    rng = np.random.default_rng(seed)
+    x = 1.0 + rng.standard_normal(N)
+    sd = np.sqrt((1 - rel) / rel)
+    sx = sd * (rng.uniform(0.5, 1.5, N) if rows else np.ones(N))
+    sy = sd * (rng.uniform(0.5, 1.5, N) if rows else np.ones(N))
+    D = np.column_stack([x + sx * rng.standard_normal(N),
+                         1.5 * x + 0.5 + sy * rng.standard_normal(N)])
+    return D, np.column_stack([sx, sy]) ** 2
+
+
+def test_dof_by_hand_common_sigma():
+    D, V = _line(50, 0.3, 0)
+    post = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True)
+    xc = D[:, 0] - D[:, 0].mean()
+    mxx = xc @ xc / 50
+    kappa = (mxx - V[0, 0]) / mxx
+    np.testing.assert_allclose(_small_sample.dof(post), max(1.0, 48 * kappa**2), rtol=1e-10)
+
+
+def test_slope_t_ratio_and_intercept_convolution_quantile():
+    D, V = _line(50, 0.3, 1)
+    post = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True)
+    V1 = eiv_covariance(post)
+    V2 = eiv_normal(post).cov
+    nu = _small_sample.dof(post)
+    assert np.isfinite(nu)
+    np.testing.assert_allclose(np.sqrt(V2[0, 0] / V1[0, 0]), stats.t.ppf(0.975, nu) / Z975,
+                               rtol=1e-10)
+    b = V1[1, 0] ** 2 / V1[0, 0]
+    a = V1[1, 1] - b
+
+    def cdf(q):
+        f = lambda t: stats.t.pdf(t, nu) * special.ndtr((q - np.sqrt(b) * t) / np.sqrt(a))  # noqa: E731
+        return integrate.quad(f, -np.inf, np.inf, epsabs=1e-13, epsrel=1e-12)[0]
+
+    q = optimize.brentq(lambda q: cdf(q) - 0.975, 0.1 * np.sqrt(V1[1, 1]), 20 * np.sqrt(V1[1, 1]))
+    # the midpoint rule on 4000 nodes of the t CDF: error ~1e-4 relative in the tails
+    np.testing.assert_allclose(Z975 * np.sqrt(V2[1, 1]), q, rtol=5e-4)
+    # correlation kept
+    np.testing.assert_allclose(V2[0, 1] / np.sqrt(V2[0, 0] * V2[1, 1]),
+                               V1[0, 1] / np.sqrt(V1[0, 0] * V1[1, 1]), rtol=1e-12)
+
+
+def test_no_correction_without_regressor_noise_or_with_a_normal_prior():
+    D, V = _line(50, 0.3, 2)
+    exact = BGTLSPosterior.from_data(D, np.diag([0.0, V[0, 1]]), intercept=True)
+    np.testing.assert_array_equal(eiv_normal(exact).cov, eiv_covariance(exact))
+    pri = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True,
+                                   prior=Normal([1.0, 0.0], 100.0 * np.eye(2)))
+    np.testing.assert_array_equal(eiv_normal(pri).cov, eiv_covariance(pri))
+
+
+def test_correction_vanishes_with_n():
+    ratios = []
+    for N in (50, 500, 5000):
+        D, V = _line(N, 0.5, 3, rows=True)
+        post = BGTLSPosterior.from_data(D, row_var=V, intercept=True)
+        ratios.append(eiv_normal(post).cov[0, 0] / eiv_covariance(post)[0, 0] - 1)
+    assert ratios[0] > ratios[1] > ratios[2] > 0
+    # order 1 / nu: about (1 + z^2) / (2 nu) on the variance, nu = (N - m) kappa^2
+    nu = _small_sample.dof(post)
+    np.testing.assert_allclose(ratios[2], (1 + Z975**2) / (2 * nu), rtol=0.05)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rows", [False, True])
+def test_default_covers_at_reliability_0_3_n_50(rows):
+    rng_seed = 1234 + rows
+    hits = []
+    for k in range(1000):
+        D, V = _line(50, 0.3, rng_seed * 10_000 + k, rows=rows)
+        post = (BGTLSPosterior.from_data(D, row_var=V, intercept=True) if rows
+                else BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True))
+        lo, hi = post.interval(0.95)
+        hits.append((lo <= [1.5, 0.5]) & ([1.5, 0.5] <= hi))
+    cov = np.mean(hits, axis=0)
+    assert np.all(np.abs(cov - 0.95) < 5 * np.sqrt(0.95 * 0.05 / 1000)), cov
