@@ -74,7 +74,8 @@ Numerics: :math:`U` is evaluated at 41 nodes, equispaced in
 :math:`t^T\Sigma_it` at :math:`\tau = 0`) up to the :math:`\tau` at which the residual
 chi-square pivot leaves a tail of :math:`10^{-9}`; a cubic spline of
 :math:`U\,d\tau^2/dy` is integrated for :math:`Q`, and the density is tabulated on
-2001 points (trapezoid CDF). Each node costs one damped-Newton MAP (warm-started).
+2001 points (trapezoid CDF) spanning where it is within :math:`e^{-60}` of its maximum.
+Each node costs one damped-Newton MAP (warm-started).
 """
 
 from __future__ import annotations
@@ -264,7 +265,7 @@ class ScatterMarginal:
         """
         x = self._as_x(sigsqr)
         tau = np.sqrt(x)
-        lt = np.interp(tau, self._tau, self._log_dens_tau, right=-np.inf)
+        lt = np.interp(tau, self._tau, self._log_dens_tau, left=-np.inf, right=-np.inf)
         with np.errstate(divide="ignore"):
             out = lt - np.log(2.0 * tau)
         return out[()] if out.ndim == 0 else out
@@ -638,7 +639,13 @@ class ScatterPosterior:
         # Q(tau^2) = int U d(tau^2) = int U 2 tau tau'(y) dy
         integrand = Us * 2.0 * tau * tau_s * np.exp(y)
         Qs = interpolate.CubicSpline(y, integrand).antiderivative()
-        yf = np.linspace(0.0, Y, _FINE)
+        # tabulate where the density is not negligible (a sharp peak at large N)
+        yc = np.linspace(0.0, Y, 10 * _FINE)
+        ld = Qs(yc) + _log_prior_tau(self._prior_name, self._prior_par, tau_s * np.expm1(yc))
+        keep = np.flatnonzero(ld > np.max(ld) - 60.0)
+        y_lo = yc[max(keep[0] - 1, 0)]
+        y_hi = yc[min(keep[-1] + 1, yc.size - 1)]
+        yf = np.linspace(y_lo, y_hi, _FINE)
         tf = tau_s * np.expm1(yf)
         log_dens = Qs(yf) + _log_prior_tau(self._prior_name, self._prior_par, tf)
         th_spline = interpolate.CubicSpline(tau, ths, axis=0)

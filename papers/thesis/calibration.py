@@ -33,7 +33,10 @@ ratio are over the data sets where it worked, and the failure fraction is report
 
 PMLSM rows come from :func:`papers.thesis.calibration_pmlsm.pmlsm_calibration` (online,
 joint and Algorithm 6 posteriors of the motor at 1/1000 to 1 of the eq. 7.25 noise, flat
-and eq. 7.26 priors, fixed truth and SBC form) and join the table.
+and eq. 7.26 priors, fixed truth and SBC form) and join the table. The rows of the
+small-sample default interval and of the intrinsic-scatter fit (a line with intercept)
+come from :func:`papers.thesis.calibration_scatter.scatter_rows` (``"scatter"`` in the
+JSON, two tables of their own).
 
 Run::
 
@@ -58,6 +61,8 @@ from bingham_bayes.distributions.btls import NormalPriorTLSPosterior
 from bingham_bayes.distributions.normal import Normal
 
 from ._runner import README
+from .calibration_scatter import markdown as scatter_markdown
+from .calibration_scatter import scatter_rows
 
 FIG = "calibration"
 RELIABILITIES = (0.9, 0.7, 0.5, 0.3)
@@ -492,6 +497,7 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
         results = map_fn(_cell, items, desc="calibration cells")
     rows = [r for res in results for r in res["rows"]]
     pmlsm = pmlsm_rows(quick=quick)
+    scatter = scatter_rows(quick=quick)  # small-sample default and intrinsic-scatter rows
     pngs = []
     for setting, form in (("bgtls", "fixed"), ("bgtls", "sbc"), ("btls", "fixed"), ("btls", "sbc")):
         name = f"calibration_{setting}_{form}.png"
@@ -501,7 +507,7 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
         name = f"calibration_pmlsm_{setting.replace(' ', '_')}.png"
         pmlsm_figure(pmlsm, output_dir / name, setting=setting)
         pngs.append(name)
-    md = markdown(rows, pmlsm)
+    md = markdown(rows, pmlsm) + "\n\n" + scatter_markdown(scatter)
     (output_dir / "calibration.md").write_text(md + "\n")
     return {
         "figure": FIG,
@@ -517,6 +523,7 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
         },
         "rows": rows,
         "pmlsm": pmlsm,
+        "scatter": scatter,
         "comparison": _comparison(rows),
         "seconds": time.perf_counter() - t0,
     }
@@ -526,6 +533,8 @@ def write_readme_table(output_dir: Path, readme: Path = README) -> None:
     """Replace the calibration block of ``papers/thesis/README.md`` from the run's JSON."""
     data = json.loads((Path(output_dir) / "figcalibration.json").read_text())
     md = markdown(data["rows"], data.get("pmlsm"))
+    if data.get("scatter"):
+        md += "\n\n" + scatter_markdown(data["scatter"])
     text = readme.read_text()
     if TABLE_BEGIN not in text or TABLE_END not in text:
         raise SystemExit(f"{readme} has no calibration-table markers")

@@ -73,3 +73,17 @@ def test_eiv_covers_at_high_reliability_and_is_closer_to_the_reference(out):
     eiv = by[("bgtls", "fixed", 0.5, 500, "eiv", "x1")]["kl_ref_to_q_mean"]
     lap = by[("bgtls", "fixed", 0.5, 500, "laplace", "x1")]["kl_ref_to_q_mean"]
     assert eiv < lap
+
+
+def test_scatter_and_small_sample_rows(out):
+    data = json.loads((out / f"{_runner.stem('calibration')}.json").read_text())
+    md = (out / "calibration.md").read_text()
+    assert "Small-sample default interval" in md and "Intrinsic scatter" in md
+    parts = {(r["part"], r["method"], r["parameter"]) for r in data["scatter"]}
+    assert ("small-sample", "default", "slope") in parts
+    assert ("small-sample", "first order", "intercept") in parts
+    assert ("scatter", "scatter fit", "sigsqr upper bound") in parts
+    for r in data["scatter"]:
+        assert 0.0 <= r["coverage"] <= 1.0 and r["data_sets"] >= 1
+        if r["parameter"] == "sigsqr upper bound" and r["level"] == 0.0:
+            assert r["coverage"] == 1.0  # every bound >= 0 covers a zero scatter
