@@ -59,7 +59,9 @@ reliability N    noise  default        first order
 
 It is least exact for per-point variances at low reliability and small N, where the
 first-order intercept interval is already conservative (0.954) and the correction
-takes it to 0.971.
+takes it to 0.971. In that cell 3 of the 1000 data sets have no EIV interval at all
+(the flat-prior GTLS estimate runs off to infinity: ``EIVUnavailableError``); the
+coverage is over the other 997 (0.960 / 0.968 counting them as misses).
 """
 
 from __future__ import annotations

@@ -22,8 +22,11 @@ With :math:`\tau^2` unknown it is not constant, and neither of the two candidate
 right:
 
 * the *profile* determinant :math:`|\Sigma_i + \tau^2 e_ye_y^T|` gives the score
-  :math:`\tfrac12\sum_i (r_i^2/s_i^2 - 1/(\Sigma_{i,yy}+\tau^2))`, whose expectation
-  :math:`\tfrac12\sum_i(1/s_i - 1/(\Sigma_{i,yy}+\tau^2))` is not zero when the
+  :math:`\tfrac12\sum_i (r_i^2/s_i^2 - 1/(\sigma^2_{i,y\mid x}+\tau^2))`
+  (:math:`\sigma^2_{i,y\mid x}` the output error variance given the regressor errors,
+  :math:`\Sigma_{i,yy}` for independent errors; the determinant taken on the noisy
+  columns), whose expectation
+  :math:`\tfrac12\sum_i(1/s_i - 1/(\sigma^2_{i,y\mid x}+\tau^2))` is not zero when the
   regressors are noisy (a Neyman-Scott bias: the N incidental :math:`\bar x_i` are
   fitted, and :math:`\tau^2` is under-estimated);
 * *integrating* :math:`\bar x_i` out under Lebesgue measure,
@@ -464,12 +467,26 @@ class ScatterPosterior:
 
     Notes
     -----
-    Where it can be trusted (``python benchmarks/bench_scatter.py``, 400 data sets per
-    cell, line with intercept, per-point error bars; the JSON is
-    ``benchmarks/results/bench_scatter.json`` and the table is in
-    ``benchmarks/README.md``): see that table for the coverage of the slope and
-    intercept intervals and of the one-sided scatter bound, with true scatter 0 and
-    comparable to the measurement error, N = 50 and 500.
+    Where it can be trusted (``python benchmarks/bench_scatter.py``: line
+    ``y = 1.5 x + 0.5``, ``x ~ N(1, 1)``, per-point error bars with sds uniform in
+    0.3-0.7, 400 data sets per cell, binomial SE 0.011; true scatter sd 0, 0.5 and 1
+    times the rms measurement sd of the residual). Coverage of the 95 % intervals
+    [slope, intercept] / of ``scatter.upper_bound(0.95)``:
+
+    * N = 50: 0.962, 0.962 / 1 (scatter 0: every bound >= 0 covers; the posterior
+      mode of ``sigsqr`` is 0 in 54 % of the data sets); 0.970, 0.965 / 1.000
+      (scatter 0.5: the bound is conservative near the boundary, the equal-tailed
+      interval covers 0.968); 0.955, 0.942 / 0.963 (scatter 1).
+    * N = 500: 0.945, 0.955 / 1 (mode 0 in 49 %); 0.970, 0.960 / 0.970;
+      0.965, 0.950 / 0.932 (equal-tailed 0.915).
+
+    Against a latent-variable model (true x ~ N(mu, s^2) latent, flat ``sigsqr``)
+    sampled by NUTS in PyMC, on single data sets: posterior means within 0.13 and sds
+    within 2.5 % of the NUTS posterior sd for slope and intercept; median and 95 %
+    upper bound of ``sigsqr`` within 0.02 (scatter 1, N = 50), 0.08 (N = 500) and 0.19
+    (scatter 0, N = 500) NUTS sd. The quasi-posterior is deterministic: about 40
+    damped-Newton fits per data set (0.07 s at N = 50, 0.2 s at N = 500 on a loaded
+    machine).
 
     Examples
     --------
@@ -636,6 +653,13 @@ class ScatterPosterior:
             conv = conv and ok
             prev = th
         ths, Vs, Us = np.array(ths), np.array(Vs), np.array(Us)
+        if not conv:
+            warnings.warn(
+                "the damped Newton MAP search stopped without meeting its tolerance at some "
+                "sigsqr of the grid: the scatter posterior may be inaccurate",
+                NonUniqueSolutionWarning,
+                stacklevel=3,
+            )
         # Q(tau^2) = int U d(tau^2) = int U 2 tau tau'(y) dy
         integrand = Us * 2.0 * tau * tau_s * np.exp(y)
         Qs = interpolate.CubicSpline(y, integrand).antiderivative()

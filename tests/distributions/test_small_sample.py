@@ -6,14 +6,15 @@ ratio; the intercept's 97.5 % quantile is that of sqrt(a) Z + sqrt(b) T, compute
 by scipy quadrature of the convolution; no correction for noise-free regressors or
 with a Normal prior; the correction tends to 1 as N grows. Statistical (slow): at
 reliability 0.3, N = 50 the default covers slope and intercept within 5 binomial SE of
-0.95 over 1000 data sets (false-failure rate about 6e-7 per coefficient).
+0.95 over 1000 data sets (false-failure rate about 6e-7 per coefficient); a data set whose
+GTLS estimate has no EIV interval (EIVUnavailableError) counts as a miss.
 """
 
 import numpy as np
 import pytest
 from scipy import integrate, optimize, special, stats
 
-from bingham_bayes import BGTLSPosterior, Normal
+from bingham_bayes import BGTLSPosterior, EIVUnavailableError, Normal
 from bingham_bayes.approx.eiv import eiv_covariance, eiv_normal
 from bingham_bayes.distributions import _small_sample
 
@@ -94,7 +95,11 @@ def test_default_covers_at_reliability_0_3_n_50(rows):
         D, V = _line(50, 0.3, rng_seed * 10_000 + k, rows=rows)
         post = (BGTLSPosterior.from_data(D, row_var=V, intercept=True) if rows
                 else BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True))
-        lo, hi = post.interval(0.95)
+        try:
+            lo, hi = post.interval(0.95)
+        except EIVUnavailableError:  # the GTLS estimate ran off (3 in 1000 here): a miss
+            hits.append(np.array([False, False]))
+            continue
         hits.append((lo <= [1.5, 0.5]) & ([1.5, 0.5] <= hi))
     cov = np.mean(hits, axis=0)
     assert np.all(np.abs(cov - 0.95) < 5 * np.sqrt(0.95 * 0.05 / 1000)), cov
