@@ -473,10 +473,10 @@ class ScatterPosterior:
     times the rms measurement sd of the residual). Coverage of the 95 % intervals
     [slope, intercept] / of ``scatter.upper_bound(0.95)``:
 
-    * N = 50: 0.962, 0.962 / 1 (scatter 0: every bound >= 0 covers; the posterior
+    * N = 50: 0.963, 0.963 / 1 (scatter 0: every bound >= 0 covers; the posterior
       mode of ``sigsqr`` is 0 in 54 % of the data sets); 0.970, 0.965 / 1.000
       (scatter 0.5: the bound is conservative near the boundary, the equal-tailed
-      interval covers 0.968); 0.955, 0.942 / 0.963 (scatter 1).
+      interval covers 0.968); 0.955, 0.943 / 0.963 (scatter 1).
     * N = 500: 0.945, 0.955 / 1 (mode 0 in 49 %); 0.970, 0.960 / 0.970;
       0.965, 0.950 / 0.932 (equal-tailed 0.915).
 
