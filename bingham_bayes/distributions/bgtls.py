@@ -1068,7 +1068,12 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             sandwich :math:`H^{-1} + H^{-1} C H^{-1}` (Fuller's covariance; fused with a
             Normal prior by the curvature-adjusted likelihood), which adds the
             uncertainty of the hidden true regressors that the kernel's curvature
-            misses; deterministic, cheap after the MAP. ``"exact"`` (noise-free
+            misses; without a Normal prior its tails get a small-sample correction
+            (Student-t on the noisy-regressor coefficients with (N - m) kappa^2
+            degrees of freedom, kappa the estimated reliability; reliability 0.3,
+            N = 50, line with intercept: slope / intercept 0.943 / 0.946, per-point
+            variances 0.963 / 0.971, ``benchmarks/bench_small_sample.py``);
+            deterministic, cheap after the MAP. ``"exact"`` (noise-free
             regressors, proper): the kernel is Gaussian, equal to :meth:`laplace`.
             ``"quadrature"`` (proper, m <= 2): exact marginal quantiles of
             :meth:`log_kernel` by Gauss-Legendre quadrature (the other coordinate

@@ -555,7 +555,9 @@ class BTLSPosterior:
             :meth:`map`, covariance the errors-in-variables sandwich (Fuller's
             covariance for noise :math:`s^2 I`; a Bingham prior matrix counts as
             noise-free pseudo-data), which adds the uncertainty of the hidden true
-            regressors that the curvature misses. ``"quadrature"`` (m = 1): the exact
+            regressors that the curvature misses, with the small-sample correction of
+            its tails (Student-t, (N - m) kappa^2 degrees of freedom, kappa the
+            estimated reliability). ``"quadrature"`` (m = 1): the exact
             quantiles of this posterior, by Gauss-Legendre quadrature of the density of
             the angle :math:`\phi = \arctan\theta` on :math:`(-\pi/2, \pi/2)` and
             Newton on its CDF (round-off accuracy). ``"sample"``: from ``size`` exact
