@@ -7,7 +7,7 @@ intercept=True, scatter=True)``, default flat prior on ``sigsqr = tau^2``. Cells
 ``tau`` = 0, 0.5 and 1 times the rms measurement sd of the residual ``y - 1.5 x``
 (``sqrt(1.5^2 + 1)`` times that of y, about 0.93), N = 50 and 500, 400 data sets
 (binomial SE 0.011). Per cell: coverage of the default 95 % interval of slope and
-intercept, of the one-sided 95 % upper bound of ``sigsqr`` (``scatter.upper_bound``) and
+intercept, of the one-sided 95 % upper bound of ``sigsqr`` (``scatter().upper_bound``) and
 of its equal-tailed interval, the median ``|err|`` / sd of the slope, and (true scatter 0)
 how often the posterior mode of ``sigsqr`` is 0. At true scatter 0 every bound >= 0
 covers by construction, so that cell's bound coverage is 1 whatever the method.
@@ -77,7 +77,7 @@ def cell(n: int, factor: float, reps: int, seed: int) -> dict:
         try:
             post = fit(D, V)
             lo, hi = post.interval(0.95)
-            sc = post.scatter
+            sc = post.scatter()
             u = sc.upper_bound(0.95)
             elo, ehi = sc.interval(0.95)
             mid = 0.5 * (lo + hi)
@@ -138,9 +138,9 @@ def agreement(n: int, factor: float, seed: int) -> dict:
              "sd_ratio": float(ours[:, j].std() / sd_ref[j])}  # fmt: skip
         if name == "sigsqr":
             d["median_diff_over_sd"] = float(
-                (post.scatter.median() - np.median(ref[:, j])) / sd_ref[j])
+                (post.scatter().median() - np.median(ref[:, j])) / sd_ref[j])
             d["upper95_diff_over_sd"] = float(
-                (post.scatter.upper_bound(0.95) - np.quantile(ref[:, j], 0.95)) / sd_ref[j])
+                (post.scatter().upper_bound(0.95) - np.quantile(ref[:, j], 0.95)) / sd_ref[j])
         out[name] = d
     return out
 

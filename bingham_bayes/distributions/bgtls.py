@@ -295,7 +295,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Also estimate an intrinsic scatter (an unknown extra variance ``sigsqr`` on
             the output, beside the known measurement errors): returns a
             :class:`~bingham_bayes.distributions.scatter.ScatterPosterior` (flat
-            ``prior`` and no forgetting only), whose ``scatter`` is the posterior of
+            ``prior`` and no forgetting only), whose ``scatter()`` is the posterior of
             ``sigsqr`` with ``interval`` and ``upper_bound``.
         scatter_prior : str or tuple, optional
             Prior of ``sigsqr`` with ``scatter=True``: ``"flat"`` (default),

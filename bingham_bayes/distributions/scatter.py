@@ -69,7 +69,7 @@ latent-variable (structural) model sampled by NUTS is measured in
 
 Space and measure: :meth:`ScatterPosterior.log_kernel` is a normalised log density of
 ``[theta, sigsqr]`` on :math:`\mathbb R^m \times [0, \infty)` w.r.t. Lebesgue measure;
-``scatter`` (:class:`ScatterMarginal`) is the marginal of ``sigsqr`` on
+``scatter()`` (:class:`ScatterMarginal`) is the marginal of ``sigsqr`` on
 :math:`[0, \infty)`, Lebesgue.
 
 Numerics: :math:`U` is evaluated at 41 nodes, equispaced in
@@ -203,7 +203,7 @@ def _fit_at(D, S, w, tau2, th0):
 class ScatterMarginal:
     r"""Posterior of the intrinsic scatter variance ``sigsqr`` :math:`= \tau^2 \ge 0`.
 
-    Built by :class:`ScatterPosterior` (its ``scatter``); tabulated on a grid (module
+    Built by :class:`ScatterPosterior` (its ``scatter()``); tabulated on a grid (module
     notes). Space: :math:`[0, \infty)`, Lebesgue measure in ``sigsqr``.
 
     Attributes
@@ -221,8 +221,8 @@ class ScatterMarginal:
     ...                      1 + 2 * x + 0.5 * rng.normal(size=200)])  # 0.4^2 scatter on y
     >>> post = BGTLSPosterior.from_data(D, row_var=np.full((200, 2), 0.09),
     ...                                 intercept=True, scatter=True)
-    >>> lo, hi = post.scatter.interval(0.95)
-    >>> bool(lo < 0.16 < hi), bool(post.scatter.upper_bound(0.95) > 0.16)
+    >>> lo, hi = post.scatter().interval(0.95)
+    >>> bool(lo < 0.16 < hi), bool(post.scatter().upper_bound(0.95) > 0.16)
     (True, True)
     """
 
@@ -239,24 +239,25 @@ class ScatterMarginal:
             [[0.0], np.cumsum(0.5 * (self._dens_tau[1:] + self._dens_tau[:-1]) * np.diff(tau))]
         )
         self._cdf = cdf / cdf[-1]
+        self._mean = float(np.trapezoid(tau**2 * self._dens_tau, tau))
 
     @property
     def dim(self) -> int:
         """One (a scalar)."""
         return 1
 
-    def _as_x(self, sigsqr) -> np.ndarray:
-        x = _validate.as_finite_array(sigsqr, "sigsqr")
+    def _as_x(self, x) -> np.ndarray:
+        x = _validate.as_finite_array(x, "x")
         if np.any(x < 0):
-            raise ValueError("`sigsqr` must be non-negative (a variance)")
+            raise ValueError("`x` (sigsqr) must be non-negative (a variance)")
         return x
 
-    def logpdf(self, sigsqr: ArrayLike) -> np.ndarray | float:
+    def logpdf(self, x: ArrayLike) -> np.ndarray | float:
         r"""Log density of ``sigsqr`` (w.r.t. Lebesgue on :math:`[0, \infty)`).
 
         Parameters
         ----------
-        sigsqr : array_like
+        x : array_like
             Scatter variances, non-negative.
 
         Returns
@@ -266,19 +267,19 @@ class ScatterMarginal:
             Jacobian :math:`2\tau`; ``+inf`` at 0 where the density of :math:`\tau` is
             positive there, e.g. ``"flat-sd"``); ``-inf`` beyond the tabulated range.
         """
-        x = self._as_x(sigsqr)
+        x = self._as_x(x)
         tau = np.sqrt(x)
         lt = np.interp(tau, self._tau, self._log_dens_tau, left=-np.inf, right=-np.inf)
         with np.errstate(divide="ignore"):
             out = lt - np.log(2.0 * tau)
         return out[()] if out.ndim == 0 else out
 
-    def log_kernel(self, sigsqr: ArrayLike) -> np.ndarray | float:
+    def log_kernel(self, x: ArrayLike) -> np.ndarray | float:
         """Return :meth:`logpdf` (the density is normalised).
 
         Parameters
         ----------
-        sigsqr : array_like
+        x : array_like
             Scatter variances.
 
         Returns
@@ -286,14 +287,14 @@ class ScatterMarginal:
         float or numpy.ndarray
             :meth:`logpdf`.
         """
-        return self.logpdf(sigsqr)
+        return self.logpdf(x)
 
-    def pdf(self, sigsqr: ArrayLike) -> np.ndarray | float:
+    def pdf(self, x: ArrayLike) -> np.ndarray | float:
         """Density; ``exp(logpdf)``.
 
         Parameters
         ----------
-        sigsqr : array_like
+        x : array_like
             Scatter variances.
 
         Returns
@@ -301,14 +302,14 @@ class ScatterMarginal:
         float or numpy.ndarray
             The density.
         """
-        return np.exp(self.logpdf(sigsqr))
+        return np.exp(self.logpdf(x))
 
-    def cdf(self, sigsqr: ArrayLike) -> np.ndarray | float:
+    def cdf(self, x: ArrayLike) -> np.ndarray | float:
         """Posterior probability of ``[0, sigsqr]``.
 
         Parameters
         ----------
-        sigsqr : array_like
+        x : array_like
             Scatter variances.
 
         Returns
@@ -316,7 +317,7 @@ class ScatterMarginal:
         float or numpy.ndarray
             The CDF (trapezoid rule on the tabulated density).
         """
-        x = self._as_x(sigsqr)
+        x = self._as_x(x)
         out = np.interp(np.sqrt(x), self._tau, self._cdf, right=1.0)
         return out[()] if out.ndim == 0 else out
 
@@ -350,15 +351,10 @@ class ScatterMarginal:
         """
         return float(self.ppf(0.5))
 
+    @property
     def mean(self) -> float:
-        """Posterior mean of ``sigsqr``.
-
-        Returns
-        -------
-        float
-            By the trapezoid rule on the grid.
-        """
-        return float(np.trapezoid(self._tau**2 * self._dens_tau, self._tau))
+        """Posterior mean of ``sigsqr`` (trapezoid rule on the grid, computed when built)."""
+        return self._mean
 
     def upper_bound(self, confidence: float = 0.95) -> float:
         """One-sided upper credible bound: ``P(sigsqr <= bound) = confidence``.
@@ -471,7 +467,7 @@ class ScatterPosterior:
     ``y = 1.5 x + 0.5``, ``x ~ N(1, 1)``, per-point error bars with sds uniform in
     0.3-0.7, 400 data sets per cell, binomial SE 0.011; true scatter sd 0, 0.5 and 1
     times the rms measurement sd of the residual). Coverage of the 95 % intervals
-    [slope, intercept] / of ``scatter.upper_bound(0.95)``:
+    [slope, intercept] / of ``scatter().upper_bound(0.95)``:
 
     * N = 50: 0.963, 0.963 / 1 (scatter 0: every bound >= 0 covers; the posterior
       mode of ``sigsqr`` is 0 in 54 % of the data sets); 0.970, 0.965 / 1.000
@@ -503,7 +499,7 @@ class ScatterPosterior:
     >>> lo, hi = post.interval(0.95)
     >>> bool(lo[0] < 1.5 < hi[0]), bool(lo[1] < 0.5 < hi[1])
     (True, True)
-    >>> bool(post.scatter.upper_bound(0.95) < 0.1)
+    >>> bool(post.scatter().upper_bound(0.95) < 0.1)
     True
     """
 
@@ -688,10 +684,19 @@ class ScatterPosterior:
         }
 
     @functools.cached_property
-    def scatter(self) -> ScatterMarginal:
-        """The posterior of ``sigsqr`` (:class:`ScatterMarginal`); computed once (the grid)."""
+    def _scatter(self) -> ScatterMarginal:
         g = self._grid
         return ScatterMarginal(g["tau"], g["log_dens_tau"])
+
+    def scatter(self) -> ScatterMarginal:
+        """Return the posterior of ``sigsqr`` (:class:`ScatterMarginal`).
+
+        Returns
+        -------
+        ScatterMarginal
+            Computed at the first call (the grid of damped-Newton fits) and kept.
+        """
+        return self._scatter
 
     def _cond(self, tau: np.ndarray):
         """Mean (..., m) and Cholesky factor (..., m, m) of theta given tau."""
@@ -702,7 +707,7 @@ class ScatterPosterior:
 
     @functools.cached_property
     def _mixture(self):
-        sc = self.scatter
+        sc = self._scatter
         p = (np.arange(_MIX) + 0.5) / _MIX  # equal-mass components (midpoint rule in the CDF)
         tau = np.sqrt(np.asarray(sc.ppf(p)))
         mu, L = self._cond(tau)
@@ -737,7 +742,7 @@ class ScatterPosterior:
         """
         x = self._as_point(x)
         tau2 = x[..., -1]
-        lp = np.asarray(self.scatter.logpdf(tau2))
+        lp = np.asarray(self.scatter().logpdf(tau2))
         mu, L = self._cond(np.sqrt(tau2))
         z = np.linalg.solve(L, (x[..., :-1] - mu)[..., None])[..., 0]
         logdet = np.sum(np.log(np.abs(np.diagonal(L, axis1=-2, axis2=-1))), axis=-1)
@@ -815,14 +820,14 @@ class ScatterPosterior:
         ------
         ValueError
             If the mode is on the boundary ``sigsqr = 0`` (no normal approximation
-            there; use ``scatter.upper_bound``).
+            there; use ``scatter().upper_bound``).
         """
         x = self.map()
         t2 = float(x[-1])
         if t2 <= 0:
             raise ValueError(
                 "the posterior mode of sigsqr is on the boundary 0: no normal approximation "
-                "exists there; use interval() for theta and scatter.upper_bound() for sigsqr"
+                "exists there; use interval() for theta and scatter().upper_bound() for sigsqr"
             )
         D, S, w = self._D, self._S, self._w
         th, V, _, s, _ = _fit_at(D, S, w, t2, x[:-1])
@@ -857,7 +862,7 @@ class ScatterPosterior:
         shape = _validate.as_shape(shape)
         rng = _validate.as_rng(rng)
         n = math.prod(shape)
-        t2 = self.scatter.sample((n,), rng=rng)
+        t2 = self.scatter().sample((n,), rng=rng)
         mu, L = self._cond(np.sqrt(t2))
         z = rng.standard_normal((n, self._m))
         th = mu + np.einsum("nij,nj->ni", L, z)
@@ -902,7 +907,7 @@ class ScatterPosterior:
         size: int | None = None,
         rng=None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        r"""Marginal intervals of theta (the scatter's are ``scatter.interval``).
+        r"""Marginal intervals of theta (the scatter's are ``scatter().interval``).
 
         Parameters
         ----------

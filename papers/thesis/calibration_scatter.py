@@ -91,7 +91,7 @@ def _scatter(factor, n, reps, rng):
                 post = BGTLSPosterior.from_data(D, row_var=np.column_stack([sx, sy]) ** 2,
                                                 intercept=True, scatter=True)  # fmt: skip
                 lo, hi = post.interval(0.95)
-                ub = post.scatter.upper_bound(0.95)
+                ub = post.scatter().upper_bound(0.95)
         except ValueError:
             continue
         ht.append((lo <= THETA) & (THETA <= hi))

@@ -41,6 +41,7 @@ from bingham_bayes import (
     kl,
 )
 from bingham_bayes.approx.ground_truth import GroundTruth, ground_truth
+from bingham_bayes.distributions.scatter import ScatterMarginal, ScatterPosterior
 from bingham_bayes.simulate import simulate_eiv
 
 P, M, C, S, A, DEP = "property", "method", "classmethod", "staticmethod", "attribute", "deprecated"
@@ -125,12 +126,36 @@ MEMBERS = {
         "normalizer_method": P,
         "grid": M,
     },
+    ScatterPosterior: {
+        **COMMON_DIST,
+        "n_samples": P,
+        "is_proper": P,
+        "interval": M,
+        "interval_methods": P,
+        "log_normalizer": M,
+        "map": M,
+        "laplace": M,
+        "from_data": C,
+        "has_intercept": P,
+        "scatter_prior": P,
+        "scatter": M,
+    },
+    ScatterMarginal: {
+        **COMMON_DIST,
+        "cdf": M,
+        "ppf": M,
+        "median": M,
+        "mean": P,
+        "upper_bound": M,
+        "lower_bound": M,
+        "interval": M,
+    },
 }
 
 #: Parameters that may be positional (the data a method acts on); all else keyword-only.
 POSITIONAL = {
     "x", "theta", "w", "shape", "confidence", "other", "index", "D", "D_new", "D_prior",
-    "noise_var", "Sigma", "prior_mean", "prior_cov", "X", "mean", "precision", "ax", "n",
+    "noise_var", "Sigma", "prior_mean", "prior_cov", "X", "mean", "precision", "ax", "n", "q",
 }  # fmt: skip
 
 

@@ -96,20 +96,20 @@ def test_noise_free_regressors_give_the_reml_posterior():
     Z = integrate.quad(dens, 0, np.inf, epsrel=1e-11)[0]
     for q in (0.2, 1.0, 2.0):
         ref = integrate.quad(dens, 0, q * rss / N, epsrel=1e-11)[0] / Z
-        np.testing.assert_allclose(post.scatter.cdf(q * rss / N), ref, atol=2e-4)
+        np.testing.assert_allclose(post.scatter().cdf(q * rss / N), ref, atol=2e-4)
 
 
 def test_log_density_derivative_is_the_quasi_score():
     D, V = _line(N=150)
     post = BGTLSPosterior.from_data(D, row_var=V, intercept=True, scatter=True)
     g = post._grid
-    sd = float(np.std(post.scatter.sample(20000, rng=0)))
+    sd = float(np.std(post.scatter().sample(20000, rng=0)))
     h = 1e-2 * sd
     for j in (8, 12, 16):
         t2 = float(g["tau_nodes"][j] ** 2)
         if t2 < 3 * h:
             continue
-        fd = (post.scatter.logpdf(t2 + h) - post.scatter.logpdf(t2 - h)) / (2 * h)
+        fd = (post.scatter().logpdf(t2 + h) - post.scatter().logpdf(t2 - h)) / (2 * h)
         # flat prior: d log p / d sigsqr = U; tolerance: the grid interpolation error
         tol = 0.02 / sd + 1e-3 * abs(g["U_nodes"][j])  # 2 % of the score's sd
         np.testing.assert_allclose(fd, g["U_nodes"][j], atol=tol)
@@ -118,23 +118,23 @@ def test_log_density_derivative_is_the_quasi_score():
 def test_map_at_zero_scatter_is_the_bgtls_map_and_sample_matches_cdf():
     D, V = _line(N=120, tau=0.0, seed=3)
     post = BGTLSPosterior.from_data(D, row_var=V, intercept=True, scatter=True)
-    assert isinstance(post, ScatterPosterior) and isinstance(post.scatter, ScatterMarginal)
+    assert isinstance(post, ScatterPosterior) and isinstance(post.scatter(), ScatterMarginal)
     ref = BGTLSPosterior.from_data(D, row_var=V, intercept=True)
     th0 = post._grid["theta_nodes"][0]
     np.testing.assert_allclose(th0, ref.map(), rtol=1e-8, atol=1e-10)
     x = post.sample((40_000,), rng=4)
     assert x.shape == (40_000, 3) and np.all(x[:, -1] >= 0)
     for q in (0.1, 0.5, 0.9):
-        v = post.scatter.ppf(q)
+        v = post.scatter().ppf(q)
         p = np.mean(x[:, -1] <= v)
         assert abs(p - q) < 5 * np.sqrt(q * (1 - q) / 40_000)
     lo, hi = post.interval(0.9)
     for j in range(2):
         p = np.mean((x[:, j] >= lo[j]) & (x[:, j] <= hi[j]))
         assert abs(p - 0.9) < 5 * np.sqrt(0.09 / 40_000)
-    ub = post.scatter.upper_bound(0.95)
-    assert post.scatter.interval(0.95, kind="upper") == (0.0, ub)
-    assert post.scatter.lower_bound(0.95) < post.scatter.median() < ub
+    ub = post.scatter().upper_bound(0.95)
+    assert post.scatter().interval(0.95, kind="upper") == (0.0, ub)
+    assert post.scatter().lower_bound(0.95) < post.scatter().median() < ub
 
 
 def test_log_kernel_is_normalised():
@@ -146,7 +146,7 @@ def test_log_kernel_is_normalised():
     th = post.map()[0]
     sd_t = post.laplace().std if post.map()[1] > 0 else None
     s_th = float(sd_t[0]) if sd_t is not None else 0.2
-    ub = post.scatter.ppf(1 - 1e-7)
+    ub = post.scatter().ppf(1 - 1e-7)
 
     def inner(t2):
         return integrate.quad(
@@ -196,12 +196,12 @@ def test_proper_priors_shift_the_posterior_as_expected():
     hn = BGTLSPosterior.from_data(D, row_var=V, intercept=True, scatter=True,
                                   scatter_prior=("half-normal", 0.01))
     # the flat-sd prior puts more weight near 0 than the flat-variance one
-    assert sd.scatter.median() < flat.scatter.median()
+    assert sd.scatter().median() < flat.scatter().median()
     # a tight half-normal dominates: the likelihood tilts it by at most
     # exp(U(0) tau^2) over tau <= 3 scales, about 6 % here; quantile of the prior itself
     tilt = np.exp(hn._grid["U_nodes"][0] * (3 * 0.01) ** 2)
     assert tilt < 1.1
-    np.testing.assert_allclose(hn.scatter.upper_bound(0.99), (2.5758293 * 0.01) ** 2,
+    np.testing.assert_allclose(hn.scatter().upper_bound(0.99), (2.5758293 * 0.01) ** 2,
                                rtol=tilt - 1 + 0.01)
 
 
@@ -219,7 +219,7 @@ def test_upper_bound_and_theta_coverage():
                              0.5 + 1.5 * x + tau * rng.normal(size=N) + ey * rng.normal(size=N)])
         post = BGTLSPosterior.from_data(D, row_var=np.column_stack([ex, ey]) ** 2,
                                         intercept=True, scatter=True)
-        hit_u.append(tau**2 <= post.scatter.upper_bound(0.95))
+        hit_u.append(tau**2 <= post.scatter().upper_bound(0.95))
         lo, hi = post.interval(0.95)
         hit_t.append((lo <= [1.5, 0.5]) & ([1.5, 0.5] <= hi))
     se = np.sqrt(0.95 * 0.05 / reps)
@@ -253,5 +253,5 @@ def test_agrees_with_a_nuts_latent_variable_model():
     sd = ref.std(axis=0)
     assert np.all(np.abs(ours.mean(axis=0) - ref.mean(axis=0)) < 0.2 * sd)
     assert np.all(np.abs(ours.std(axis=0) - sd) < 0.2 * sd)
-    assert abs(post.scatter.median() - np.median(ref[:, 2])) < 0.2 * sd[2]
-    assert abs(post.scatter.upper_bound(0.95) - np.quantile(ref[:, 2], 0.95)) < 0.3 * sd[2]
+    assert abs(post.scatter().median() - np.median(ref[:, 2])) < 0.2 * sd[2]
+    assert abs(post.scatter().upper_bound(0.95) - np.quantile(ref[:, 2], 0.95)) < 0.3 * sd[2]
