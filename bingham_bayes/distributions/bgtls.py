@@ -256,6 +256,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         prior: Normal | ArrayLike | None = None,
         forgetting: float = 1.0,
         intercept: bool = False,
+        scatter: bool = False,
+        scatter_prior: str | tuple = "flat",
     ) -> BGTLSPosterior:
         r"""Posterior from a batch of data.
 
@@ -289,6 +291,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             column of ones is inserted before the output, ``[x, 1, y]``, with zero
             variance in every covariance. The intercept is the last parameter and
             :meth:`update` inserts the ones itself.
+        scatter : bool, optional
+            Also estimate an intrinsic scatter (an unknown extra variance ``sigsqr`` on
+            the output, beside the known measurement errors): returns a
+            :class:`~bingham_bayes.distributions.scatter.ScatterPosterior` (flat
+            ``prior`` and no forgetting only), whose ``scatter()`` is the posterior of
+            ``sigsqr`` with ``interval`` and ``upper_bound``.
+        scatter_prior : str or tuple, optional
+            Prior of ``sigsqr`` with ``scatter=True``: ``"flat"`` (default),
+            ``"flat-sd"``, ``("inverse-gamma", a, b)`` or ``("half-normal", scale)``
+            (:func:`~bingham_bayes.distributions.scatter.as_scatter_prior`).
 
         Returns
         -------
@@ -326,6 +338,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        if scatter:  # intrinsic scatter: its own posterior class
+            from .scatter import ScatterPosterior
+
+            if prior is not None:
+                raise ValueError("`prior` must be None with `scatter=True` (flat prior on theta)")
+            if forgetting != 1.0:
+                raise ValueError("`forgetting` must be 1 with `scatter=True`")
+            return ScatterPosterior.from_data(
+                D, Sigma, row_var=row_var, intercept=intercept, scatter_prior=scatter_prior
+            )
         D = _as_data(D, min_rows=0)
         N, n = D.shape
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
@@ -1047,7 +1069,12 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             sandwich :math:`H^{-1} + H^{-1} C H^{-1}` (Fuller's covariance; fused with a
             Normal prior by the curvature-adjusted likelihood), which adds the
             uncertainty of the hidden true regressors that the kernel's curvature
-            misses; deterministic, cheap after the MAP. ``"exact"`` (noise-free
+            misses; without a Normal prior its tails get a small-sample correction
+            (Student-t on the noisy-regressor coefficients with (N - m) kappa^2
+            degrees of freedom, kappa the estimated reliability; reliability 0.3,
+            N = 50, line with intercept: slope / intercept 0.943 / 0.946, per-point
+            variances 0.963 / 0.971, ``benchmarks/bench_small_sample.py``);
+            deterministic, cheap after the MAP. ``"exact"`` (noise-free
             regressors, proper): the kernel is Gaussian, equal to :meth:`laplace`.
             ``"quadrature"`` (proper, m <= 2): exact marginal quantiles of
             :meth:`log_kernel` by Gauss-Legendre quadrature (the other coordinate
