@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _validate
+from .. import _linalg, _validate
 
 # names, not the module: `bingham_bayes.tls` may be re-exported as the function
 from ..tls import _as_sigma, as_row_sigmas
@@ -111,3 +111,15 @@ def with_intercept_sigma(S: np.ndarray) -> np.ndarray:
     k = S.shape[-1] - 1
     S = np.insert(S, k, 0.0, axis=-1)
     return np.insert(S, k, 0.0, axis=-2)
+
+
+def check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
+    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]`` (tested in unit-free scaling)."""
+    sc = _linalg.equilibrate(S)
+    w, U = np.linalg.eigh(S * sc[:, None] * sc[None, :])
+    null = w <= _linalg.NULL_RTOL * max(float(np.max(np.abs(w))), np.finfo(float).tiny)
+    if float(np.sum(U[-1, null] ** 2)) > 1e-12:
+        raise ValueError(
+            f"`{name}` vanishes on some t = [theta; -1] (t' Sigma t = 0): its null space "
+            "must lie in the regressor coordinates (an exact output makes the kernel singular)"
+        )

@@ -84,9 +84,7 @@ _T_NODES = 4000
 
 def _moments(posterior):
     """Regressor second moments (m, m), mean noise covariance (m, m) and the row count."""
-    from .bgtls import BGTLSPosterior
-
-    if isinstance(posterior, BGTLSPosterior):
+    if posterior._EIV_NOISE == "sigma":  # BGTLSPosterior (dispatch as in _eiv.eiv_terms)
         if posterior.heteroscedastic:
             D, S, w = posterior._rows
             t = np.append(posterior.map(), -1.0)

@@ -49,6 +49,7 @@ from ..tls import (
 )
 from . import _bgtls_input, _eiv, _interface
 from ._bgtls_angular import AngularForm
+from ._bgtls_input import check_t_sigma as _check_t_sigma
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
 from ._rows_kernel import rows_kernel
@@ -104,18 +105,6 @@ def conjugate_prior(samples: ArrayLike, *, weights: ArrayLike | None = None) -> 
 def _psd_sqrt(S: np.ndarray) -> np.ndarray:
     w, U = np.linalg.eigh(S)
     return U * np.sqrt(np.maximum(w, 0.0))
-
-
-def _check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
-    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]`` (tested in unit-free scaling)."""
-    sc = _linalg.equilibrate(S)
-    w, U = np.linalg.eigh(S * sc[:, None] * sc[None, :])
-    null = w <= _linalg.NULL_RTOL * max(float(np.max(np.abs(w))), np.finfo(float).tiny)
-    if float(np.sum(U[-1, null] ** 2)) > 1e-12:
-        raise ValueError(
-            f"`{name}` vanishes on some t = [theta; -1] (t' Sigma t = 0): its null space "
-            "must lie in the regressor coordinates (an exact output makes the kernel singular)"
-        )
 
 
 class BGTLSPosterior(AngularForm, ExactQuadrature):
@@ -346,7 +335,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             if forgetting != 1.0:
                 raise ValueError("`forgetting` must be 1 with `scatter=True`")
             return ScatterPosterior.from_data(
-                D, Sigma, row_var=row_var, intercept=intercept, scatter_prior=scatter_prior
+                D, Sigma, point_family=cls, row_var=row_var, intercept=intercept,
+                scatter_prior=scatter_prior,
             )
         D = _as_data(D, min_rows=0)
         N, n = D.shape

@@ -508,7 +508,7 @@ class ScatterPosterior:
         "quasi-posterior, module notes)"
     )
 
-    def __init__(self, D, S, *, scatter_prior="flat", intercept: bool = False):
+    def __init__(self, D, S, *, point_family, scatter_prior="flat", intercept: bool = False):
         D = _validate.as_finite_array(D, "D", ndim=2)
         S = _validate.as_finite_array(S, "Sigma", ndim=3)
         N, n = D.shape
@@ -528,10 +528,14 @@ class ScatterPosterior:
         self._prior_name, self._prior_par = name, par
         self._scatter_prior = scatter_prior
         self._intercept = bool(intercept)
+        # the family whose flat-prior MAP starts the fit (BGTLSPosterior, which builds this
+        # class: passed in, so that this module does not import it back)
+        self._point_family = point_family
 
     @classmethod
-    def from_data(cls, D: ArrayLike, Sigma: ArrayLike | None = None, *, row_var=None,
-                  intercept: bool = False, scatter_prior="flat") -> ScatterPosterior:
+    def from_data(cls, D: ArrayLike, Sigma: ArrayLike | None = None, *, point_family,
+                  row_var=None, intercept: bool = False,
+                  scatter_prior="flat") -> ScatterPosterior:
         r"""Scatter posterior from data; the arguments of ``BGTLSPosterior.from_data``.
 
         Parameters
@@ -540,6 +544,9 @@ class ScatterPosterior:
             Data rows, output last.
         Sigma : float or array_like, optional
             Measurement noise, any form ``BGTLSPosterior.from_data`` takes.
+        point_family : type
+            The posterior family whose flat-prior MAP starts the fit
+            (:class:`~bingham_bayes.BGTLSPosterior`, which calls this).
         row_var : array_like, shape (N, m + 1), optional
             Per-point variances instead of ``Sigma``.
         intercept : bool, optional
@@ -562,19 +569,19 @@ class ScatterPosterior:
         """
         from ..tls import _as_data
         from . import _bgtls_input
-        from .bgtls import _check_t_sigma
 
         Dm = _as_data(D, min_rows=0)
         N, n = Dm.shape
         as_scatter_prior(scatter_prior)  # before the work
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
         if kind == "common":
-            _check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
+            _bgtls_input.check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
             S = np.broadcast_to(S, (N, n, n)).copy()
         if intercept:
             Dm = _bgtls_input.with_intercept_rows(Dm)
             S = _bgtls_input.with_intercept_sigma(S)
-        return cls(Dm, S, scatter_prior=scatter_prior, intercept=intercept)
+        return cls(Dm, S, point_family=point_family, scatter_prior=scatter_prior,
+                   intercept=intercept)
 
     # ------------------------------------------------------------------ state
     @property
@@ -619,12 +626,11 @@ class ScatterPosterior:
         import warnings
 
         from ..tls import NonUniqueSolutionWarning
-        from .bgtls import BGTLSPosterior
 
         D, S, w, m, N = self._D, self._S, self._w, self._m, self._n
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NonUniqueSolutionWarning)
-            th0 = BGTLSPosterior._from_rows(
+            th0 = self._point_family._from_rows(
                 D, S, w, prior=None, n=N, neff=float(N), forgetting=1.0
             ).map()
         th_a, V_a, U_a, s_a, _ = _fit_at(D, S, w, 0.0, th0)
