@@ -93,6 +93,36 @@ def _damping(damping0: float, damping_bounds: tuple[float, float], iota: float, 
     return lam0, lo, hi, iota, i_max
 
 
+def _damped_factor(H: np.ndarray, damp: float, iota: float, hi: float):
+    """Cholesky factor of ``H + damp I`` with the damping raised until it exists.
+
+    The damping is multiplied by ``iota`` (capped at ``hi``) until ``H + damp I`` is
+    positive definite; returns ``(L, damp)``, or ``(None, hi)`` where even ``H + hi I``
+    is not.
+    """
+    eye = np.eye(H.shape[0])
+    while True:
+        try:
+            return np.linalg.cholesky(H + damp * eye), damp
+        except np.linalg.LinAlgError:
+            if damp >= hi:
+                return None, hi
+            damp = min(damp * iota, hi)
+
+
+def _converged(J: float, J_new: float, step: np.ndarray, z: np.ndarray) -> bool:
+    """Whether an accepted trial changed the objective or the iterate only by round-off.
+
+    The rule of :meth:`LRTLS.update` / :meth:`VBRTLS.update` for stopping a sample's
+    trials before ``i_max``: the decrease ``J - J_new`` is at most ``8 eps max(|J|, 1)``
+    or every entry of the step is at most ``8 eps (1 + max |z|)`` (eps = 2^-52).
+    """
+    eps8 = 8.0 * np.finfo(float).eps
+    if J - J_new <= eps8 * max(abs(J), 1.0):
+        return True
+    return float(np.max(np.abs(step))) <= eps8 * (1.0 + float(np.max(np.abs(z))))
+
+
 class IILRTLS(RecursiveEstimator):
     r"""Inverse-iteration Laplace RTLS (thesis Algorithm 7): B-TLS with a Bingham prior.
 
@@ -272,7 +302,9 @@ class LRTLS(RecursiveEstimator):
         :math:`\lambda \in (0, 1]` applied to the data term only (the prior is kept, as
         :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.update`).
     i_max : int, optional
-        Levenberg-Marquardt trials per sample (thesis: 1 suffices).
+        Most Levenberg-Marquardt trials per sample (thesis: 1 suffices); a sample's
+        trials stop earlier once converged (see Notes), so a large ``i_max`` iterates
+        each sample to the mode.
     damping0 : float, optional
         Initial damping :math:`\lambda_0` (Tab. 6.1: ``1e-10``).
     damping_bounds : tuple of float, optional
@@ -295,8 +327,20 @@ class LRTLS(RecursiveEstimator):
     sample: :math:`\Omega \leftarrow \lambda\Omega - d d^T / (2s^2)`, then ``i_max``
     trials :math:`\hat\mu = \mu - (H + \lambda_d I)^{-1} g` (:math:`g, H` the gradient
     and Hessian of :math:`J` at :math:`\mu`), accepted (damping / :math:`\iota`) when
-    :math:`J(\hat\mu) \le J(\mu)`, else rejected (damping :math:`\times\,\iota`); a
-    trial with :math:`H + \lambda_d I` not positive definite counts as rejected.
+    :math:`J(\hat\mu) \le J(\mu)`, else rejected (damping :math:`\times\,\iota`).
+    Where :math:`H + \lambda_d I` is not positive definite (:math:`J` is not convex at
+    :math:`\mu`, as at a prior mean of 0 far from the data's line) the damping is first
+    raised by factors :math:`\iota` until it is (at most to :math:`\lambda_{max}`), and
+    the trial is made with that damping; the printed algorithm leaves this case open, and
+    counting it as a rejected trial (damping :math:`\times\,\iota` once per sample
+    with ``i_max = 1``) kept the estimate exactly at the prior for about
+    :math:`\log_\iota(\lambda_{needed}/\lambda_0)` samples (48 in a 2-parameter
+    example with Tab. 6.1's settings). A sample's trials stop before ``i_max``
+    (*convergence*) when an accepted trial decreases :math:`J` by at most
+    :math:`8\epsilon\max(|J|, 1)` or moves no entry by more than
+    :math:`8\epsilon(1 + \max_j|\mu_j|)` (:math:`\epsilon = 2^{-52}`), when a trial
+    is rejected at :math:`\lambda_{max}` (every further trial would repeat it), or when
+    even :math:`H + \lambda_{max} I` is not positive definite.
     Corrections of the printed algorithm: lines 8 and 10 and eqs. (5.38)-(5.39) use
     the density :math:`p(X|\theta)\mathcal G(\mu)` where the negative *log* posterior is
     meant; its :math:`\Phi` accumulates :math:`+d d^T/(2s^2)`, i.e. :math:`\Phi =
@@ -373,22 +417,25 @@ class LRTLS(RecursiveEstimator):
         mu = self._theta
         J, g, H = self._objective(mu, Omega)
         damp, accepted = self._damping, 0
-        eye = np.eye(self._m)
+        hi = self._damping_max
         for _ in range(self._i_max):
-            try:
-                Lc = np.linalg.cholesky(H + damp * eye)
-            except np.linalg.LinAlgError:
-                damp = min(damp * self._iota, self._damping_max)
-                continue
+            Lc, damp = _damped_factor(H, damp, self._iota, hi)
+            if Lc is None:
+                break  # H + damping_max I is not positive definite: no step exists
             step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
             mu_hat = mu - step
             J2, g2, H2 = self._objective(mu_hat, Omega)
             if np.isfinite(J2) and J2 <= J:
                 damp = max(damp / self._iota, self._damping_min)
+                done = _converged(J, J2, step, mu)
                 mu, J, g, H = mu_hat, J2, g2, H2
                 accepted += 1
+                if done:
+                    break
+            elif damp >= hi:
+                break  # every further trial would be this one again
             else:
-                damp = min(damp * self._iota, self._damping_max)
+                damp = min(damp * self._iota, hi)
         prec = self._precision
         if np.isfinite(H).all():
             try:
@@ -627,7 +674,8 @@ class VBRTLS(RecursiveEstimator):
     forgetting : float, optional
         :math:`\lambda \in (0, 1]` on the data term (prior kept).
     i_max : int, optional
-        Levenberg-Marquardt trials per sample (Fig. 6.4 uses 1 and 10).
+        Most Levenberg-Marquardt trials per sample (Fig. 6.4 uses 1 and 10); they stop
+        earlier once converged, by the rule of :class:`LRTLS` (Notes).
     damping0, damping_bounds, iota : optional
         Damping settings of Tab. 6.1 (``1e-10``, ``(1e-10, 1e10)``, 2).
 
@@ -644,8 +692,9 @@ class VBRTLS(RecursiveEstimator):
     Per sample: :math:`\Omega \leftarrow \lambda\Omega - d d^T/(2s^2)`, then ``i_max``
     trials :math:`\hat z = z - (H + \lambda_d I)^{-1} g` on :math:`-\mathcal L` over
     :math:`z = [\mu; \mathrm{vech}\,\Sigma]` (the variance :math:`v` for m = 1),
-    rejected when :math:`-\mathcal L` increases, :math:`\hat\Sigma \not\succ 0` (line 9) or
-    :math:`H + \lambda_d I` is not positive definite. For m = 1 the ELBO and its
+    rejected when :math:`-\mathcal L` increases or :math:`\hat\Sigma \not\succ 0` (line 9);
+    where :math:`H + \lambda_d I` is not positive definite the damping is raised first
+    and the trials stop early, both as in :class:`LRTLS` (Notes). For m = 1 the ELBO and its
     derivatives are closed forms (:func:`elbo_derivatives`; the ELBO of
     :mod:`bingham_bayes.approx.vb1d`, thesis eq. 5.33 with its typos corrected there), and
     the fixed point is :meth:`~bingham_bayes.distributions.btls.NormalPriorTLSPosterior.vb`;
@@ -748,21 +797,25 @@ class VBRTLS(RecursiveEstimator):
         z = np.concatenate([self._theta, self._cov[rows, cols]])
         J, g, H = self._negative_elbo(z, Omega)
         damp, accepted = self._damping, 0
-        eye = np.eye(z.shape[0])
+        hi = self._damping_max
         for _ in range(self._i_max):
-            try:
-                Lc = np.linalg.cholesky(H + damp * eye)
-            except np.linalg.LinAlgError:
-                damp = min(damp * self._iota, self._damping_max)
-                continue
-            z_hat = z - np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
+            Lc, damp = _damped_factor(H, damp, self._iota, hi)
+            if Lc is None:
+                break  # H + damping_max I is not positive definite: no step exists
+            step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
+            z_hat = z - step
             trial = self._negative_elbo(z_hat, Omega) if np.isfinite(z_hat).all() else None
             if trial is not None and np.isfinite(trial[0]) and trial[0] <= J:
                 damp = max(damp / self._iota, self._damping_min)
+                done = _converged(J, trial[0], step, z)
                 z, (J, g, H) = z_hat, trial
                 accepted += 1
+                if done:
+                    break
+            elif damp >= hi:
+                break  # every further trial would be this one again
             else:
-                damp = min(damp * self._iota, self._damping_max)
+                damp = min(damp * self._iota, hi)
         if not np.isfinite(Omega).all():
             raise FloatingPointError("the update is not finite; the state is unchanged")
         cov = np.zeros((m, m))

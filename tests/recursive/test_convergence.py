@@ -253,3 +253,49 @@ def test_vbrtls_two_parameters_converges_to_cubature_vb():
     q = est.posterior
     assert np.all(np.abs(q.mean - vb.mean) < 1e-3 * vb.std)
     assert vb.kl(q) < 1e-6
+
+
+# ---------------------------------------------------------------------- LM far from the mode
+def _far_prior_data():
+    """A prior mean of 0 far from the data's line theta = [1, 2] (J not convex there)."""
+    D = simulate_eiv([1.0, 2.0], 40, Sigma=0.01, rng=0)
+    post = NormalPriorTLSPosterior.from_data(D, 0.01, np.zeros(2), np.eye(2))
+    return D, post
+
+
+def test_lrtls_leaves_a_far_prior_mean_with_default_settings():
+    # The Hessian of J at the prior mean is indefinite; the default damping 1e-10 must be
+    # raised at once (it was doubled once per sample, so the estimate stayed at the prior
+    # for the first ~48 samples with n_accepted == 0).
+    D, post = _far_prior_data()
+    est = LRTLS(np.zeros(2), np.eye(2), noise_var=0.01).update(D[0])
+    assert est.state_dict()["n_accepted"] == 1
+    est.update_many(D[1:])
+    lap = post.laplace()
+    # one trial per sample lags the batch mode by far less than its posterior sd
+    assert np.all(np.abs(est.estimate - lap.mean) < 0.01 * lap.std)
+
+
+def test_lrtls_large_i_max_stops_at_the_mode():
+    # i_max = 1e9 ran 1e9 trials per sample; the convergence rule stops each sample's
+    # trials at the mode, which is then the batch MAP to optimiser accuracy
+    D, post = _far_prior_data()
+    est = LRTLS(np.zeros(2), np.eye(2), noise_var=0.01, i_max=10**9).update_many(D)
+    mode = post.map()
+    lap = post.laplace()
+    assert np.all(np.abs(est.estimate - mode) < 1e-6 * lap.std)
+    assert est.state_dict()["n_accepted"] < 100 * len(D)
+
+
+def test_vbrtls_leaves_a_far_prior_mean_and_stops_at_the_fixed_point():
+    D = simulate_eiv([2.0], 40, Sigma=0.01, rng=0)
+    vb = NormalPriorTLSPosterior.from_data(D, 0.01, [0.0], [[1.0]]).vb()
+    est = VBRTLS([0.0], [[1.0]], noise_var=0.01)
+    est.update(D[0])
+    assert est.state_dict()["n_accepted"] == 1
+    est.update_many(D[1:])
+    assert abs(est.estimate[0] - vb.mean[0]) < 0.05 * vb.std[0]
+    full = VBRTLS([0.0], [[1.0]], noise_var=0.01, i_max=10**9).update_many(D)
+    q = full.posterior
+    assert abs(q.mean[0] - vb.mean[0]) < 1e-6 * vb.std[0]
+    np.testing.assert_allclose(q.cov, vb.cov, rtol=1e-6)
