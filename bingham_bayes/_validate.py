@@ -313,7 +313,7 @@ def as_symmetric_matrix(a: ArrayLike, name: str, *, min_dim: int = 1) -> np.ndar
             f"`{name}` must be symmetric; largest |a_ij - a_ji| is {asym:.3g} "
             f"(largest entry {scale:.3g})"
         )
-    return 0.5 * (arr + arr.T)
+    return 0.5 * arr + 0.5 * arr.T  # not 0.5 * (arr + arr.T): that overflows near 1e308
 
 
 def as_psd_matrix(

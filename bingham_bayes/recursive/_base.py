@@ -75,9 +75,10 @@ class RecursiveEstimator:
     Subclasses set :attr:`algorithm`, declare their state in ``_fields`` (name -> kind,
     one of ``"m"``, ``"mm"``, ``"n"``, ``"nn"``, ``"p"``, ``"pp"`` for arrays of shape
     ``(m,)``, ``(m, m)``, ``(m+1,)``, ``(m+1, m+1)`` and ``(p,)``, ``(p, p)`` with
-    ``p`` the size of the information matrix, or ``"float"``, ``"int"``, ``"bool"``,
-    ``"str"``) and implement ``_step(d)`` (one validated sample), which must compute
-    into locals and commit only at its end.
+    ``p`` the size of the information matrix, or ``"float"``, ``"float?"`` (a float or
+    ``None`` for "not given", NaN internally), ``"int"``, ``"bool"``, ``"str"``) and
+    implement ``_step(d)`` (one validated sample), which must compute into locals and
+    commit only at its end.
 
     Examples
     --------
@@ -223,6 +224,8 @@ class RecursiveEstimator:
             val = getattr(self, "_" + name)
             if kind == "float":
                 out[name] = float(val)
+            elif kind == "float?":  # optional: None where not given (NaN internally)
+                out[name] = None if math.isnan(val) else float(val)
             elif kind == "int":
                 out[name] = int(val)
             elif kind == "bool":
@@ -377,6 +380,12 @@ def _restore_value(val: Any, kind: str, key: str) -> Any:
     """One state entry as the type its kind declares, refusing what would need a cast."""
     if kind == "float":
         return _validate.as_real_scalar(val, key, finite=False)
+    if kind == "float?":
+        if isinstance(val, np.ndarray) and val.shape == () and val.dtype == object:
+            val = val.item()  # a None through np.save / np.load(allow_pickle=True)
+        if val is None:
+            return math.nan
+        return _validate.as_real_scalar(val, key, finite=False)
     if kind == "int":
         if isinstance(val, np.ndarray) and val.shape == () and val.dtype.kind in "iu":
             val = val.item()
@@ -432,11 +441,45 @@ def as_prior_information(P0: ArrayLike | float, p: int, name: str = "P0") -> np.
     if arr.ndim == 0:
         if not arr > 0:
             raise ValueError(f"`{name}` must be positive; got {float(arr)!r}")
-        return np.eye(p) / float(arr)
-    if arr.shape != (p, p):
-        raise ValueError(f"`{name}` must be a scalar or have shape ({p}, {p}); got {arr.shape}")
-    arr = _validate.as_psd_matrix(arr, name, strict=True)
-    return _linalg.cholesky_inverse(arr)
+        with np.errstate(over="ignore"):
+            Rp = np.eye(p) / float(arr)
+    else:
+        if arr.shape != (p, p):
+            raise ValueError(
+                f"`{name}` must be a scalar or have shape ({p}, {p}); got {arr.shape}"
+            )
+        arr = _validate.as_psd_matrix(arr, name, strict=True)
+        Rp = _linalg.cholesky_inverse(arr)
+    inverse_or_raise(Rp, name)
+    return Rp
+
+
+def inverse_or_raise(R: np.ndarray, name: str) -> np.ndarray:
+    """``R^-1`` (the initial ``P``) of an information matrix built from argument ``name``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, if ``R`` or its inverse is not finite in floating point (e.g.
+        ``P0 = 1e308``, whose information ``1e-308`` has the inverse ``inf``): such a
+        state could not be updated, saved and restored.
+    """
+    with np.errstate(all="ignore"):
+        ok = bool(np.isfinite(R).all())
+        if ok:
+            try:
+                P = _linalg.cholesky_inverse(R)
+            except np.linalg.LinAlgError:
+                P = None
+            ok = P is not None and bool(np.isfinite(P).all())
+    if not ok:
+        top = float(np.max(np.abs(R))) if np.isfinite(R).all() else math.inf
+        raise ValueError(
+            f"`{name}` is beyond what float64 can invert: the prior information it gives "
+            f"(largest entry {top!r}) and its inverse must both be finite; keep its scale "
+            "well inside 1e-300 to 1e300"
+        )
+    return P
 
 
 def as_bool(x: object, name: str) -> bool:
@@ -505,8 +548,9 @@ def information_step(
             P_new = _linalg.cholesky_inverse(R_new)
         except np.linalg.LinAlgError:
             raise FloatingPointError(
-                "the information matrix lost positive definiteness (no excitation with a "
-                "forgotten prior?); the state is unchanged"
+                "the information matrix is not positive definite in floating point (no "
+                "excitation with a forgotten prior, or a prior information P0^-1 too small "
+                "to register beside the data: a smaller P0); the state is unchanged"
             ) from None
         if not np.isfinite(P_new).all():
             raise FloatingPointError("P = R^-1 overflowed; the state is unchanged")
@@ -570,13 +614,14 @@ def ratio_derivatives_1(
     b = float(t @ St)
     gA, gS = At[:-1], St[:-1]
     f = a / b
-    grad = (2.0 / b) * gA - (2.0 * a / (b * b)) * gS
-    cross = gA[:, None] * gS[None, :]
-    hess = (
-        (2.0 / b) * A[:-1, :-1]
-        - (4.0 / (b * b)) * (cross + cross.T)
-        + (8.0 * a / b**3) * (gS[:, None] * gS[None, :])
-        - (2.0 * a / (b * b)) * S[:-1, :-1]
+    # written with f = a / b and s = gS / b so that no power of b appears: b**3 overflows
+    # (a Python OverflowError) for t'St beyond 1e103, e.g. Sigma in units of 1e300
+    s = gS / b
+    grad = (2.0 / b) * (gA - f * gS)
+    cross = gA[:, None] * s[None, :]
+    hess = (2.0 / b) * (
+        A[:-1, :-1] - 2.0 * (cross + cross.T) + (4.0 * f) * (s[:, None] * s[None, :] * b)
+        - f * S[:-1, :-1]
     )
     return f, grad, 0.5 * (hess + hess.T)
 

@@ -35,6 +35,7 @@ from ._base import (
     as_bool,
     extend1,
     information_step,
+    inverse_or_raise,
     normal_or_raise,
     ratio_derivatives_1,
     theta_from_direction,
@@ -240,7 +241,7 @@ class IILRTLS(RecursiveEstimator):
             th0 = np.zeros(m)
         self._theta = np.array(th0, dtype=np.float64)
         self._R = self._Rp.copy()
-        self._P = _linalg.cholesky_inverse(self._Rp)
+        self._P = inverse_or_raise(self._Rp, "shift" if prior is None else "prior")
         self._forgetting = _validate.as_forgetting(forgetting)
         self._forget_prior = as_bool(forget_prior, "forget_prior")
         self._n = 0

@@ -42,7 +42,9 @@ class RLS(RecursiveEstimator):
         too (see :mod:`bingham_bayes.recursive._base`).
     noise_var : float, optional
         Output noise variance :math:`s^2`; if given, :attr:`posterior` is
-        :math:`\mathcal N(\hat\theta, s^2 P)`.
+        :math:`\mathcal N(\hat\theta, s^2 P)`. Not given, it is ``None`` in
+        :meth:`state_dict` too (an ``.npz`` file stores ``None`` as a pickled object:
+        load it with ``np.load(..., allow_pickle=True)``, or keep that entry out of it).
 
     Raises
     ------
@@ -83,7 +85,7 @@ class RLS(RecursiveEstimator):
     """
 
     algorithm = "RLS"
-    _noise_var_optional = True  # NaN: no noise variance given, no posterior
+    _noise_var_optional = True  # None in the state: no noise variance given, no posterior
     _fields = {
         "theta": "m",
         "theta0": "m",
@@ -92,7 +94,7 @@ class RLS(RecursiveEstimator):
         "Rp": "pp",
         "forgetting": "float",
         "forget_prior": "bool",
-        "noise_var": "float",
+        "noise_var": "float?",
         "n": "int",
         "n_resync": "int",
     }

@@ -21,6 +21,7 @@ per sample. The information recursion and its safeguards are described in
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -36,6 +37,7 @@ from ._base import (
     as_prior_information,
     extend1,
     information_step,
+    inverse_or_raise,
     normal_or_raise,
     ratio_derivatives_1,
     theta_from_direction,
@@ -103,7 +105,11 @@ class _InverseIteration(RecursiveEstimator):
             self._R, self._P, self._Rp, d, 1.0, self._forgetting, self._forget_prior
         )
         t = extend1(self._theta)
-        z = P @ (self._Sigma @ t)
+        # theta = -z[:m] / z[m] does not depend on the scale of z: Sigma is scaled by a
+        # power of two (exactly, so the result is unchanged) to keep P Sigma t finite
+        # whatever the units of Sigma
+        S = self._Sigma
+        z = P @ (np.ldexp(S, -math.frexp(float(np.max(np.abs(S))))[1]) @ t)
         return R, P, theta_from_direction(z), resync
 
     def _step(self, d: np.ndarray) -> None:
@@ -176,6 +182,15 @@ class RTLS(_InverseIteration):
     """
 
     algorithm = "RTLS"
+
+    def _check_state(self, values) -> None:
+        super()._check_state(values)
+        S = values["Sigma"]
+        if not np.array_equal(S, np.eye(S.shape[0])):
+            raise ValueError(
+                "`state['Sigma']` must be the identity for RTLS (equal noise on every "
+                "column); a state with another noise covariance is one of RGTLS"
+            )
 
     def __init__(
         self,
@@ -365,6 +380,7 @@ class BRGTLS(_InverseIteration):
                     f"`prior` (Phi_p) must be negative definite; its largest eigenvalue is "
                     f"{top:.3g}"
                 ) from None
+            inverse_or_raise(Rp, "prior")
             if theta0 is None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", _tls.NonUniqueSolutionWarning)

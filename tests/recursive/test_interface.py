@@ -349,3 +349,73 @@ def test_vbrtls_nan_estimate_is_refused_on_restore():
     state["theta"] = np.array([np.nan])
     with pytest.raises(ValueError, match=r"`state\['theta'\]` must be finite"):
         VBRTLS.from_state_dict(state)
+
+
+# ---------------------------------------------------------------------- float range
+@pytest.mark.parametrize(
+    ("make", "arg"),
+    [
+        (lambda: RTLS(2, P0=1e308), "P0"),  # information 1e-308: its inverse is inf
+        (lambda: RLS(2, P0=1e308), "P0"),
+        (lambda: RLS(2, P0=1e-320), "P0"),  # information inf
+        (lambda: RGTLS(np.eye(3), P0=1e308 * np.eye(3)), "P0"),
+        (lambda: IILRTLS(2, noise_var=1.0, shift=1e-320), "shift"),
+    ],
+)
+def test_a_prior_beyond_float_range_is_refused_naming_it(make, arg):
+    # it made a state with P = inf, which its own from_state_dict then refused
+    with pytest.raises(ValueError, match=f"`{arg}` is beyond what float64 can invert"):
+        make()
+
+
+@pytest.mark.parametrize("P0", [1e300, 1e-300])
+@pytest.mark.parametrize("cls", [RLS, RTLS])
+def test_every_state_an_estimator_makes_restores(cls, P0):
+    est = cls(2, P0=P0)
+    for D in (np.ones((2, 3)), np.random.default_rng(0).normal(size=(5, 3))):
+        try:
+            with np.errstate(all="ignore"):
+                est.update_many(D)
+        except FloatingPointError:
+            pass  # refused (the state is unchanged), then restored below
+        state = est.state_dict()
+        back = cls.from_state_dict(state)
+        for key, value in state.items():
+            assert np.array_equal(back.state_dict()[key], value), key
+
+
+def test_rtls_state_with_another_noise_covariance_is_refused():
+    state = RTLS(2).update_many(tls_data(10, theta=[1.0, 2.0], seed=1)).state_dict()
+    for S in (state["Sigma"] * 1e308, 2.0 * state["Sigma"]):
+        # 1e308 gave numpy's LinAlgError from the symmetrisation overflowing
+        with pytest.raises(ValueError, match=r"`state\['Sigma'\]` must be the identity"):
+            RTLS.from_state_dict({**state, "Sigma": S})
+
+
+@pytest.mark.parametrize("scale", [2.0**-1000, 1e-300, 1e300, 4e307])
+def test_rgtls_does_not_depend_on_the_units_of_sigma(scale):
+    D = tls_data(200, theta=[1.0, 2.0], seed=2)
+    S = _spd(2)
+    ref = RGTLS(S).update_many(D)
+    est = RGTLS(scale * S).update_many(D)  # 4e307: FloatingPointError (Sigma t = inf)
+    np.testing.assert_allclose(est.estimate, ref.estimate, rtol=1e-12)
+    back = RGTLS.from_state_dict(est.state_dict())
+    assert np.array_equal(back.update_many(D).estimate, est.update_many(D).estimate)
+    if scale <= 1e300:  # B-RGTLS: its precision scales as 1 / scale
+        ref = BRGTLS(S).update_many(D)
+        est = BRGTLS(scale * S).update_many(D)  # 1e300: Python OverflowError (b**3)
+        np.testing.assert_allclose(est.estimate, ref.estimate, rtol=1e-12)
+        np.testing.assert_allclose(est.precision * scale, ref.precision, rtol=1e-10)
+
+
+def test_rls_state_without_noise_variance_compares_equal_and_restores():
+    a, b = RLS(2).state_dict(), RLS(2).state_dict()
+    assert a["noise_var"] is None  # it was NaN, so that two equal states compared unequal
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    back = RLS.from_state_dict(a)
+    assert back.posterior is None and back.state_dict()["noise_var"] is None
+    # a state saved as NaN by an earlier version still restores
+    assert RLS.from_state_dict({**a, "noise_var": float("nan")}).state_dict()["noise_var"] is None
+    assert RLS(2, noise_var=0.5).state_dict()["noise_var"] == 0.5
+    with pytest.raises(ValueError, match=r"`state\['noise_var'\]` must be positive"):
+        RLS.from_state_dict({**a, "noise_var": 0.0})
