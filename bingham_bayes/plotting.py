@@ -21,6 +21,21 @@ def _view_basis(view: ArrayLike) -> np.ndarray:
     return np.stack([e1, e2, e3])
 
 
+def _as_samples(samples: ArrayLike) -> np.ndarray:
+    """Return ``samples`` as unit vectors of shape (n, 3); name a transposed array as such."""
+    from . import _validate
+
+    arr = _validate.as_real_array(samples, "samples")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        hint = (
+            "; it looks transposed: pass its transpose, one row per point"
+            if arr.ndim == 2 and arr.shape[0] == 3
+            else ""
+        )
+        raise ValueError(f"`samples` must have shape (n, 3); got shape {arr.shape}{hint}")
+    return _validate.as_unit_vectors(arr, "samples", 3)
+
+
 def plot_bingham_sphere(
     dist,
     ax=None,
@@ -69,7 +84,8 @@ def plot_bingham_sphere(
     Raises
     ------
     ValueError
-        If ``dist.dim != 3`` or ``labels`` is not three strings.
+        If ``dist.dim != 3``, ``labels`` is not three strings, or ``samples`` is not an
+        array of unit vectors of shape ``(n, 3)`` (a transposed one is named as such).
     """
     import matplotlib.pyplot as plt
 
@@ -77,6 +93,8 @@ def plot_bingham_sphere(
         raise ValueError(f"plot_sphere needs a distribution on S^2 (dim 3); got dim {dist.dim}")
     if len(labels) != 3 or not all(isinstance(t, str) for t in labels):
         raise ValueError(f"`labels` must be three strings; got {labels!r}")
+    if samples is not None:
+        samples = _as_samples(samples)
     axes_vec = dist.axes
     if view is None:
         view = axes_vec[:, 2] + 0.45 * axes_vec[:, 1] + 0.3 * axes_vec[:, 0]
@@ -117,7 +135,7 @@ def plot_bingham_sphere(
         ax.annotate(name, origin + 1.25 * q, ha="center", va="center", fontsize="x-small",
                     color="0.2")
     if samples is not None:
-        s = np.asarray(samples, dtype=float).reshape(-1, 3)
+        s = samples
         s = np.where((s @ basis[2])[:, None] < 0, -s, s)
         p = s @ basis[:2].T
         ax.scatter(p[:, 0], p[:, 1], s=3, color="gold", alpha=0.6, label="samples")

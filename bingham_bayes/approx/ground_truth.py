@@ -348,9 +348,14 @@ def kl(p, q, *, size: int = 200_000, rng=None) -> KLResult:
     (True, 'analytic')
     """
     posteriors = (BTLSPosterior, NormalPriorTLSPosterior, BGTLSPosterior)
-    if isinstance(p, Bingham) and isinstance(q, Bingham):
-        return KLResult(p.kl(q), 0.0, "analytic")
-    if isinstance(p, Normal) and isinstance(q, Normal):
+    if (isinstance(p, Bingham) and isinstance(q, Bingham)) or (
+        isinstance(p, Normal) and isinstance(q, Normal)
+    ):
+        if p.dim != q.dim:
+            raise ValueError(
+                f"`p` and `q` must have the same dimension; got `p` of dim {p.dim} and "
+                f"`q` of dim {q.dim}"
+            )
         return KLResult(p.kl(q), 0.0, "analytic")
     rng = _validate.as_rng(rng)
     if isinstance(p, posteriors) and isinstance(q, Normal):
@@ -368,7 +373,11 @@ def kl(p, q, *, size: int = 200_000, rng=None) -> KLResult:
         )
     m = truth.dim
     if normal.dim != m:
-        raise ValueError(f"the Normal must have dim {m}; got {normal.dim}")
+        n_name, t_name = ("p", "q") if normal is p else ("q", "p")
+        raise ValueError(
+            f"`p` and `q` must have the same dimension; got `{t_name}` of dim {m} and "
+            f"`{n_name}` (the Normal) of dim {normal.dim}"
+        )
 
     logp, logq = truth.logpdf, normal.logpdf
 

@@ -107,9 +107,15 @@ class Bingham:
             raise ValueError(f"`A` must be at least 2 x 2 (d >= 2); got shape {A.shape}")
         self._A = A
         eig, vec = np.linalg.eigh(A)
+        with np.errstate(over="ignore", invalid="ignore"):
+            spread = float(eig[-1] - eig[0])
+        if not (np.isfinite(eig).all() and np.isfinite(vec).all() and math.isfinite(spread)):
+            raise ValueError(
+                f"`A` has an eigenvalue spread (largest - smallest) of {spread!r}, beyond "
+                "float64: the concentrations are not representable; scale `A` down"
+            )
         self._eig = eig
         self._axes = vec
-        spread = float(eig[-1] - eig[0])
         if spread > _nz.MAX_SPREAD and A.shape[0] > 2:
             raise ValueError(
                 f"`A` has eigenvalue spread {spread:.3g}; the normaliser of a Bingham on "
@@ -386,9 +392,10 @@ class Bingham:
         Raises
         ------
         ValueError
-            For a negative size or an unknown method.
+            For a negative size or ``burn``, or an unknown method.
         TypeError
-            For an ``rng`` that cannot seed a generator (e.g. a string).
+            For an ``rng`` that cannot seed a generator (e.g. a string), or a ``burn``
+            that is not an integer (``2.5`` is refused, never truncated).
 
         References
         ----------
@@ -402,7 +409,7 @@ class Bingham:
         if method == "rejection":
             x = self._sample_rejection(rng, n)
         elif method == "mh":
-            x = self._sample_mh(rng, n, int(burn))
+            x = self._sample_mh(rng, n, _validate.as_int(burn, "burn", minimum=0))
         else:
             raise ValueError(f"`method` must be 'rejection' or 'mh'; got {method!r}")
         return (x @ self._axes.T).reshape(shape + (self.dim,))

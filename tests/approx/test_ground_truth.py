@@ -198,3 +198,15 @@ def test_kl_quadrature_reaches_the_prior_dominated_tails():
         for a, b in ((-np.inf, -20), (-20, 0), (0, 1.9), (1.9, 4), (4, 30), (30, np.inf))
     )
     assert kl(g, q).value == pytest.approx(ref, rel=1e-8)
+
+
+def test_kl_names_its_arguments_as_the_user_passed_them():
+    from bingham_bayes.distributions.bingham import Bingham
+
+    with pytest.raises(ValueError, match=r"`p` and `q` must have the same dimension.*`p` of dim 2"):
+        kl(Bingham(np.diag([-1.0, 0.0])), Bingham(np.diag([-1.0, 0.0, 0.0])))  # said `other`
+    with pytest.raises(ValueError, match=r"`q` of dim 2"):
+        kl(Normal([0.0], [[1.0]]), Normal([0.0, 0.0], np.eye(2)))
+    g = ground_truth(fig61(20))
+    with pytest.raises(ValueError, match=r"`q` \(the Normal\) of dim 2"):
+        kl(g, Normal([0.0, 0.0], np.eye(2)))

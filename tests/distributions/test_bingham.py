@@ -374,3 +374,29 @@ def test_spread_beyond_the_normaliser_is_refused_at_construction():
     with pytest.warns(RuntimeWarning, match="beyond the verified range"):
         b = Bingham(np.diag([1e300, 0.0]))  # d = 2: closed form at any spread
     assert np.isfinite(b.log_normalizer())
+
+
+def test_spread_beyond_float64_is_refused_naming_a():
+    # the concentrations were [-inf, 0] or NaN
+    with pytest.raises(ValueError, match=r"`A` has an eigenvalue spread .* beyond float64"):
+        Bingham(np.diag([1.7e308, -1.7e308]))
+
+
+def test_mh_burn_must_be_an_integer():
+    b = bingham([-2.0, 0.0])
+    with pytest.raises(TypeError, match="`burn` must be an int; got float 2.5"):
+        b.sample(3, method="mh", burn=2.5)  # was truncated to 2
+    assert b.sample(3, method="mh", burn=np.int64(2), rng=0).shape == (3, 2)
+
+
+def test_plot_sphere_refuses_transposed_or_off_sphere_samples():
+    import matplotlib.pyplot as plt
+
+    b = Bingham(np.diag([-60.0, -10.0, 0.0]))
+    X = b.sample((200,), rng=0)
+    n_figures = len(plt.get_fignums())
+    with pytest.raises(ValueError, match=r"`samples` must have shape \(n, 3\).*transposed"):
+        b.plot_sphere(samples=X.T)  # was reshaped into 200 wrong points
+    with pytest.raises(ValueError, match="`samples` must hold unit vectors"):
+        b.plot_sphere(samples=2.0 * X)
+    assert len(plt.get_fignums()) == n_figures  # refused before drawing
