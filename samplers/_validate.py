@@ -521,6 +521,12 @@ def as_generator(rng: Any, name: str = "rng") -> np.random.Generator:
     TypeError
         If ``rng`` cannot seed a generator.
     """
+    if isinstance(rng, np.random.RandomState):
+        raise TypeError(
+            f"`{name}` must be None, a non-negative int seed, a SeedSequence or a "
+            "numpy.random.Generator; got a legacy numpy.random.RandomState, which cannot "
+            "spawn independent streams: use numpy.random.default_rng(seed)"
+        )
     try:
         return np.random.default_rng(rng)
     except (TypeError, ValueError) as exc:

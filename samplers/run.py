@@ -43,7 +43,11 @@ def run(
     adaptive steps (``adapt=True``; discarded), then ``draws * thin`` steps of which
     every ``thin``-th is kept. With ``vectorized=True`` all chains advance together and
     each step is one call of ``logdensity`` on a ``(chains, m)`` array; otherwise the
-    chains run one after another, one call per point.
+    chains run one after another, one call per point. Before the first step the log
+    density is called once on the first start alone, in the form ``vectorized`` says
+    (a ``(1, m)`` batch, or an ``(m,)`` point), so that a per-point density run with
+    ``vectorized=True`` (or the reverse) is named as such rather than failing, or
+    silently misreading the batch, inside a kernel.
 
     Parameters
     ----------
@@ -70,13 +74,15 @@ def run(
     thin : int, optional
         Keep every ``thin``-th post-warm-up step, ``>= 1``. Default 1.
     rng : numpy.random.Generator or int, optional
-        Seed or generator, passed to :func:`numpy.random.default_rng`.
+        Seed or generator, passed to :func:`numpy.random.default_rng`; it must be able
+        to spawn (a legacy ``numpy.random.RandomState`` cannot, and is refused).
     progress : bool, optional
         Show a tqdm progress bar (in chain-steps). Default (None): only if standard error
         is a terminal.
     var_names : str or sequence of str, optional
         Names of the parameters: ``m`` names give ``m`` scalar variables; one string
         gives one vector variable of length ``m``. Default ``x0, ..., x{m-1}``.
+        ``"chain"`` and ``"draw"`` are refused (the output's dimensions).
     vectorized : bool, optional
         Whether ``logdensity`` takes a batch of points. Default False.
 
@@ -99,8 +105,10 @@ def run(
     ValueError
         If ``init`` is non-finite or of the wrong shape, ``logdensity`` is not finite at
         a starting point (the message names the chain), returns the wrong shape,
-        ``chains``, ``draws`` or ``thin`` is below 1, ``warmup`` is negative, or
-        ``var_names`` does not match ``m``.
+        ``chains``, ``draws`` or ``thin`` is below 1, ``warmup`` is negative,
+        ``var_names`` does not match ``m`` or takes a reserved name, or ``logdensity``
+        fails on (or returns the wrong shape for) one point in the form ``vectorized``
+        says: the message names the likely mix-up.
 
     Notes
     -----
@@ -150,6 +158,13 @@ def run(
         raise TypeError(f"`vectorized` must be a bool; got {type(vectorized).__name__}")
     show = _isatty() if progress is None else bool(progress)
     rng = _validate.as_generator(rng)
+    try:
+        generators = rng.spawn(chains)
+    except TypeError as exc:  # e.g. a Generator around a legacy RandomState's bit generator
+        raise TypeError(
+            f"`rng` must be able to spawn one independent stream per chain ({exc}); pass "
+            "a seed or numpy.random.default_rng(seed)"
+        ) from None
 
     if vectorized:
         batched = logdensity
@@ -157,14 +172,23 @@ def run(
     else:
         batched = _validate.scalar_as_batch(logdensity)
         groups = [slice(c, c + 1) for c in range(chains)]
+    probed = []
+
+    def init_density(x: np.ndarray) -> Any:
+        # the first evaluation, after the kernel's own checks of `init`, is preceded by
+        # one call in the form `vectorized` says, which names a per-point / batched mix-up
+        if not probed:
+            probed.append(True)
+            _probe(logdensity, starts, bool(vectorized))
+        return batched(x)
+
     states = []
     for group in groups:
         try:
-            states.append(kernel.init(starts[group], batched))
+            states.append(kernel.init(starts[group], init_density))
         except _validate.RowError as exc:
             c = group.start + exc.row
             raise ValueError(f"chain {c}: cannot start at `init` = {starts[c]}: {exc}") from exc
-    generators = rng.spawn(chains)
 
     # Stored draw-major, so that each step writes one contiguous row; transposed at the end.
     positions = np.empty((draws, chains, m))
@@ -206,6 +230,39 @@ def run(
     )
 
 
+#: Names of the output's dimensions, which no variable may take.
+_RESERVED = ("chain", "draw")
+
+
+def _probe(logdensity: Callable[[np.ndarray], Any], starts: np.ndarray, vectorized: bool) -> None:
+    """Evaluate ``logdensity`` once at the first start in the form ``vectorized`` says.
+
+    Raises a ``ValueError`` that names the likely mix-up (a per-point density run with
+    ``vectorized=True``, or a batched one with ``vectorized=False``) where the call
+    fails or returns the wrong shape; other exceptions pass through.
+    """
+    m = starts.shape[1]
+    if vectorized:
+        x, want, what = starts[:1], (1,), f"a batch of one point, shape (1, {m})"
+        rule = (
+            f"with vectorized=True `logdensity` takes a batch (k, {m}) -> (k,); if it "
+            f"takes one point ({m},) -> float, pass vectorized=False"
+        )
+    else:
+        x, want, what = starts[0], (), f"one point of shape ({m},)"
+        rule = (
+            f"with vectorized=False `logdensity` takes one point ({m},) -> float; if it "
+            f"takes a batch (k, {m}) -> (k,), pass vectorized=True"
+        )
+    try:
+        value = logdensity(x.copy())
+    except (TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"{rule}; on {what} it raised {type(exc).__name__}: {exc}") from exc
+    shape = np.shape(value)
+    if shape != want:
+        raise ValueError(f"{rule}; on {what} it returned shape {shape}, not {want}")
+
+
 def _var_names(var_names: str | Sequence[str] | None, m: int) -> list[str] | str:
     """Check ``var_names`` against the dimension ``m``."""
     if var_names is None:
@@ -213,6 +270,11 @@ def _var_names(var_names: str | Sequence[str] | None, m: int) -> list[str] | str
     if isinstance(var_names, str):
         if not var_names:
             raise ValueError("`var_names` must be a non-empty string or m names")
+        if var_names in _RESERVED:
+            raise ValueError(
+                f"`var_names` must not be {var_names!r}: 'chain' and 'draw' name the "
+                "output's dimensions"
+            )
         return var_names
     try:
         names = list(var_names)
@@ -226,6 +288,12 @@ def _var_names(var_names: str | Sequence[str] | None, m: int) -> list[str] | str
         raise ValueError(f"`var_names` must have m = {m} names; got {len(names)}: {names!r}")
     if len(set(names)) != m:
         raise ValueError(f"`var_names` must be distinct; got {names!r}")
+    taken = [n for n in names if n in _RESERVED]
+    if taken:
+        raise ValueError(
+            f"`var_names` must not contain {taken!r}: 'chain' and 'draw' name the output's "
+            "dimensions (the draws were lost under them)"
+        )
     return names
 
 

@@ -353,7 +353,8 @@ def test_vectorized_calls_the_log_density_once_per_step():
         progress=False,
         vectorized=True,
     )
-    assert shapes == [(37, 2)] * (1 + 10 + 20 * 3)
+    # one call on a batch of one point checks the form first
+    assert shapes == [(1, 2)] + [(37, 2)] * (1 + 10 + 20 * 3)
 
 
 def test_hundreds_of_vectorized_chains_sample_the_target():
@@ -399,7 +400,7 @@ def test_hundreds_of_vectorized_rejection_chains_are_exact():
 
 
 def test_vectorized_bad_log_density():
-    with pytest.raises(ValueError, match=r"must map points of shape \(k, m\) = \(4, 2\) to real"):
+    with pytest.raises(ValueError, match=r"returned shape \(\), not \(1,\)"):
         samplers.run(
             lambda x: -0.5 * float(np.sum(x * x)),  # a scalar: not vectorised
             np.zeros(2),
@@ -445,3 +446,52 @@ def test_import_loads_no_heavy_modules():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------- mix-ups named
+def _per_point(x):
+    return -0.5 * x @ x
+
+
+def _batched(x):
+    return -0.5 * np.sum(x * x, axis=1)
+
+
+def _first_two_squared(x):  # per point; on a (4, 4) batch it reads rows 0 and 1
+    return -0.5 * (x[0] ** 2 + x[1] ** 2)
+
+
+@pytest.mark.parametrize(
+    ("logp", "m", "vectorized", "hint"),
+    [
+        (_per_point, 2, True, "pass vectorized=False"),  # was numpy's matmul message
+        (_first_two_squared, 4, True, "pass vectorized=False"),  # was accepted: wrong draws
+        (_batched, 2, False, "pass vectorized=True"),  # was numpy's AxisError
+    ],
+)
+def test_a_per_point_or_batched_mix_up_is_named(logp, m, vectorized, hint):
+    with pytest.raises(ValueError, match=f"with vectorized={vectorized} .*{hint}"):
+        samplers.run(
+            logp, np.zeros(m), kernel=rwm.kernel(), chains=4, draws=5, warmup=5,
+            progress=False, vectorized=vectorized,
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize("names", [["chain", "draw"], ["a", "draw"], "chain"])
+def test_reserved_var_names_are_refused(names):
+    m = 1 if isinstance(names, str) else len(names)
+    with pytest.raises(ValueError, match="`var_names` must not"):  # the draws were lost
+        samplers.run(
+            _per_point, np.zeros(m), kernel=rwm.kernel(), draws=5, warmup=5,
+            progress=False, var_names=names,
+        )  # fmt: skip
+
+
+def test_a_legacy_random_state_is_refused_by_name():
+    legacy = np.random.RandomState(0)
+    for rng in (legacy, np.random.Generator(legacy._bit_generator)):
+        with pytest.raises(TypeError, match="`rng`"):  # was numpy's "does not implement spawning"
+            samplers.run(
+                _per_point, np.zeros(1), kernel=rwm.kernel(), draws=5, warmup=5,
+                progress=False, rng=rng,
+            )  # fmt: skip
