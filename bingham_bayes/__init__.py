@@ -25,6 +25,7 @@ from .approx.structural import (
     structural_posterior,
 )
 from .approx.vb1d import VBConvergenceWarning
+from .distributions._interface import MCMCConvergenceWarning
 from .distributions.bgtls import BGTLSPosterior, conjugate_prior
 from .distributions.bingham import Bingham, BinghamFitWarning
 from .distributions.btls import BTLSPosterior
@@ -78,6 +79,7 @@ __all__ = [
     "StructuralEIV",
     "StructuralHyperprior",
     "StructuralSamplerWarning",
+    "MCMCConvergenceWarning",
     "structural_posterior",
     "faddeeva",
     "tls",

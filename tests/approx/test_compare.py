@@ -344,7 +344,8 @@ def test_mcmc_runs_vectorised_on_the_batched_log_kernel(monkeypatch):
         eiv_data(np.random.default_rng(2), 40, [1.0, -0.5], 0.3), 0.3, np.zeros(2), 10 * np.eye(2)
     )
     table = compare(post, methods=("mcmc",), rng=0, draws=400, chains=8, warmup=50)
-    assert seen["vectorized"] is True and seen["shapes"] == {(8, 2)}
+    # (1, 2): samplers.run checks the batched form on one point first
+    assert seen["vectorized"] is True and seen["shapes"] == {(1, 2), (8, 2)}
     assert table["mcmc"].idata.posterior["theta0"].shape == (8, 50)
 
 
