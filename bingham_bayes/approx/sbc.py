@@ -455,8 +455,26 @@ class Approximation:
 
 
 # ---------------------------------------------------------------------- draws
-def _draws(approx: Any, L: int, rng: np.random.Generator, m: int) -> np.ndarray:
-    """``L`` draws of shape (L, m) from an approximation's output (thinned if more)."""
+def _draws(
+    approx: Any, L: int, rng: np.random.Generator, m: int, name: str = "approximation"
+) -> np.ndarray:
+    """``L`` finite draws of shape (L, m) from an approximation's output (thinned if more).
+
+    Raises ``ValueError`` naming the argument ``name`` for a non-finite draw (a NaN
+    compares false with every theta, so it would give a silently wrong rank).
+    """
+    x = _raw_draws(approx, L, rng, m)
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(
+            f"`{name}` must give finite draws; draw {i} of parameter {j} is "
+            f"{float(x[i, j])!r} ({int(bad.sum())} non-finite of {x.size})"
+        )
+    return x
+
+
+def _raw_draws(approx: Any, L: int, rng: np.random.Generator, m: int) -> np.ndarray:
     if hasattr(approx, "posterior") and not hasattr(approx, "sample"):
         post = approx.posterior  # InferenceData / DataTree
         parts = []
@@ -962,7 +980,11 @@ def _coverage_one(approximations, model, theta, L, probs, rng):
     out = {}
     for name, f in approximations.items():
         approx = _call(f, D, rng)
-        x = None if isinstance(approx, Normal) else _draws(approx, L, rng, theta.shape[0])
+        x = (
+            None
+            if isinstance(approx, Normal)
+            else _draws(approx, L, rng, theta.shape[0], f"approximations[{name!r}]")
+        )
         iv = _intervals(approx, x, probs)
         est = approx.mean if isinstance(approx, Normal) else np.median(x, axis=0)
         cov = (iv[:, 0] <= theta) & (theta <= iv[:, 1])

@@ -248,3 +248,19 @@ def test_mcmc_kind_runs_all_chains_together_as_the_per_chain_run():
         progress=False,
     )
     np.testing.assert_allclose(x, np.asarray(per_chain.posterior["x0"]), rtol=1e-13, atol=0)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_draws_are_refused_naming_the_argument(bad):
+    # a NaN compares false with every theta: the ranks (and coverage) were silently wrong
+    model = model_1d()
+
+    def draws_with_a_nan(D):
+        x = np.random.default_rng(0).normal(size=(199, 1))
+        x[7, 0] = bad
+        return x
+
+    with pytest.raises(ValueError, match=r"`approximation` must give finite draws; draw 7"):
+        sbc(draws_with_a_nan, model, n_sims=100, bins=10, rng=0)
+    with pytest.raises(ValueError, match=r"`approximations\['odd'\]` must give finite draws"):
+        coverage({"odd": draws_with_a_nan}, model, theta=[1.0], reps=5, rng=0)
