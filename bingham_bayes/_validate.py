@@ -23,6 +23,7 @@ __all__ = [
     "as_unit_vectors",
     "as_shape",
     "as_forgetting",
+    "show",
     "SYMMETRY_RTOL",
     "UNIT_NORM_TOL",
 ]
@@ -33,10 +34,26 @@ SYMMETRY_RTOL = 1e-10
 UNIT_NORM_TOL = 1e-6
 
 
+def show(x: object) -> str:
+    """``repr`` for messages, numpy scalars as Python's: ``nan``, not ``np.float64(nan)``.
+
+    A numpy scalar or 0-d array shows as the ``repr`` of its Python value; a tuple or
+    list shows its items so; anything else is its plain ``repr``.
+    """
+    if isinstance(x, np.generic) or (isinstance(x, np.ndarray) and x.ndim == 0):
+        return repr(x.item())
+    if isinstance(x, (tuple, list)):
+        inner = ", ".join(show(v) for v in x)
+        if isinstance(x, list):
+            return f"[{inner}]"
+        return f"({inner},)" if len(x) == 1 else f"({inner})"
+    return repr(x)
+
+
 def _kind_error(x: object, name: str, what: str) -> Exception | None:
     """Return a TypeError for complex input, a ValueError for strings, or None."""
     if isinstance(x, (str, bytes)):
-        return ValueError(f"`{name}` must be {what}; got {type(x).__name__} {x!r}")
+        return ValueError(f"`{name}` must be {what}; got {type(x).__name__} {show(x)}")
     dtype = getattr(x, "dtype", None)
     if dtype is None:
         try:
@@ -117,7 +134,8 @@ def as_finite_array(x: ArrayLike, name: str, *, ndim: int | None = None) -> np.n
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(
-            f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is {arr[tuple(bad)]!r}"
+            f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is "
+            f"{show(arr[tuple(bad)])}"
         )
     return arr
 
@@ -153,7 +171,7 @@ def as_real_scalar(
     """
     what = "a real number"
     if isinstance(x, (bool, np.bool_)) or x is None:
-        raise TypeError(f"`{name}` must be {what}; got {type(x).__name__} {x!r}")
+        raise TypeError(f"`{name}` must be {what}; got {type(x).__name__} {show(x)}")
     err = _kind_error(x, name, what)
     if err is not None:
         raise TypeError(str(err).replace("must be real;", f"must be {what};")) from None
@@ -163,12 +181,12 @@ def as_real_scalar(
         if x.dtype.kind == "b":
             raise TypeError(f"`{name}` must be {what}; got a bool array")
     elif not isinstance(x, (int, float, np.integer, np.floating)):
-        raise TypeError(f"`{name}` must be {what}; got {type(x).__name__} {x!r}")
+        raise TypeError(f"`{name}` must be {what}; got {type(x).__name__} {show(x)}")
     val = float(x)
     if finite and not np.isfinite(val):
-        raise ValueError(f"`{name}` must be finite; got {x!r}")
+        raise ValueError(f"`{name}` must be finite; got {show(x)}")
     if positive and not val > 0:
-        raise ValueError(f"`{name}` must be positive; got {x!r}")
+        raise ValueError(f"`{name}` must be positive; got {show(x)}")
     return val
 
 
@@ -197,7 +215,7 @@ def as_int(x: object, name: str, *, minimum: int | None = None) -> int:
         If it is below ``minimum``.
     """
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
-        raise TypeError(f"`{name}` must be an int; got {type(x).__name__} {x!r}")
+        raise TypeError(f"`{name}` must be an int; got {type(x).__name__} {show(x)}")
     val = int(x)
     if minimum is not None and val < minimum:
         raise ValueError(f"`{name}` must be at least {minimum}; got {val}")
@@ -242,10 +260,10 @@ def as_rng(rng: object, name: str = "rng") -> np.random.Generator:
         if seed.dtype.kind not in "iu" or seed.size == 0:
             raise TypeError(msg)
         if np.any(seed < 0):
-            raise ValueError(f"`{name}` seeds must be non-negative; got {rng!r}")
+            raise ValueError(f"`{name}` seeds must be non-negative; got {show(rng)}")
     elif isinstance(seed, (int, np.integer)):
         if seed < 0:
-            raise ValueError(f"`{name}` must be a non-negative int seed; got {rng!r}")
+            raise ValueError(f"`{name}` must be a non-negative int seed; got {show(rng)}")
     else:
         raise TypeError(msg)
     return np.random.default_rng(seed)
@@ -434,7 +452,7 @@ def as_shape(shape: int | tuple[int, ...], name: str = "shape") -> tuple[int, ..
     ValueError
         If an entry is negative or not an integer.
     """
-    bad = ValueError(f"`{name}` must be an int or a tuple of ints; got {shape!r}")
+    bad = ValueError(f"`{name}` must be an int or a tuple of ints; got {show(shape)}")
     if isinstance(shape, (str, bytes, bool, np.bool_)):
         raise bad
     if isinstance(shape, (int, np.integer)):
@@ -450,7 +468,7 @@ def as_shape(shape: int | tuple[int, ...], name: str = "shape") -> tuple[int, ..
     except (TypeError, ValueError):
         raise bad from None
     if any(int(s) != s for s in items):
-        raise ValueError(f"`{name}` must contain integers; got {shape!r}")
+        raise ValueError(f"`{name}` must contain integers; got {show(shape)}")
     if any(s < 0 for s in out):
         raise ValueError(f"`{name}` must contain non-negative sizes; got {out}")
     return out
@@ -480,5 +498,5 @@ def as_forgetting(forgetting: float, name: str = "forgetting") -> float:
     """
     lam = as_real_scalar(forgetting, name, finite=False)
     if not np.isfinite(lam) or not (0.0 < lam <= 1.0):
-        raise ValueError(f"`{name}` must lie in (0, 1]; got {forgetting!r}")
+        raise ValueError(f"`{name}` must lie in (0, 1]; got {show(forgetting)}")
     return lam

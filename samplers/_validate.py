@@ -34,6 +34,13 @@ __all__ = [
 ]
 
 
+def _show(x: Any) -> str:
+    """``repr`` for messages, numpy scalars as Python's (``nan``, not ``np.float64(nan)``)."""
+    if isinstance(x, np.generic) or (isinstance(x, np.ndarray) and x.ndim == 0):
+        return repr(x.item())
+    return repr(x)
+
+
 def as_finite(x: ArrayLike, name: str) -> np.ndarray:
     """Return ``x`` as a finite float64 array.
 
@@ -274,10 +281,10 @@ def as_df(df: float | None, name: str = "df") -> float:
     if df is None:
         return math.inf
     if isinstance(df, bool) or not isinstance(df, numbers.Real):
-        raise TypeError(f"`{name}` must be a positive real number or None; got {df!r}")
+        raise TypeError(f"`{name}` must be a positive real number or None; got {_show(df)}")
     value = float(df)
     if not value > 0:
-        raise ValueError(f"`{name}` must be positive (or None for a normal); got {df!r}")
+        raise ValueError(f"`{name}` must be positive (or None for a normal); got {_show(df)}")
     return value
 
 
@@ -306,7 +313,7 @@ def as_int(n: Any, name: str, *, minimum: int) -> int:
         If ``n < minimum``.
     """
     if isinstance(n, bool) or not isinstance(n, numbers.Integral):
-        raise TypeError(f"`{name}` must be an integer; got {type(n).__name__} {n!r}")
+        raise TypeError(f"`{name}` must be an integer; got {type(n).__name__} {_show(n)}")
     value = int(n)
     if value < minimum:
         raise ValueError(f"`{name}` must be >= {minimum}; got {value}")

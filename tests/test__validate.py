@@ -158,3 +158,31 @@ def test_bad_rng_named_at_the_public_boundaries():
     with pytest.raises(TypeError, match="`n` must be an int"):
         nz.log_normalizer_mc([0.0, -1.0], "100")
     assert b.sample(5, rng=1).shape == (5, 3)
+
+
+@pytest.mark.parametrize(
+    ("call", "shown"),
+    [
+        (lambda: V.as_finite_array([1.0, np.nan], "x"), "entry (1,) is nan"),
+        (lambda: V.as_real_scalar(np.float64("nan"), "a"), "got nan"),
+        (lambda: V.as_real_scalar(np.float32(-1.5), "a", positive=True), "got -1.5"),
+        (lambda: V.as_int(np.float64(2.5), "n"), "got float64 2.5"),
+        (lambda: V.as_shape((np.float64(2.5),)), "got (2.5,)"),
+        (lambda: V.as_forgetting(np.float64("inf")), "got inf"),
+    ],
+)
+def test_messages_show_numbers_as_python_does(call, shown):
+    # numpy >= 2 reprs its scalars as np.float64(nan); messages show nan
+    with pytest.raises((TypeError, ValueError)) as info:
+        call()
+    assert shown in str(info.value) and "np." not in str(info.value)
+
+
+def test_samplers_messages_show_numbers_as_python_does():
+    import samplers
+
+    kernel = samplers.rwm.kernel()
+    with pytest.raises(TypeError, match=r"`draws` must be an integer; got float64 2\.5$"):
+        samplers.run(lambda x: 0.0, np.zeros(1), kernel=kernel, draws=np.float64(2.5))
+    with pytest.raises(ValueError, match=r"got nan$"):
+        samplers.independence.kernel(np.zeros(1), np.eye(1), df=np.float64("nan"))
