@@ -13,7 +13,9 @@ Every case is a small function in the registry below, classified as
 Groups: numerics at the documented range (normaliser, GTLS units / scale / tiny
 variances, inverse iteration), refusals of bad arguments (``tls``, ``Bingham``,
 ``Normal``, the posteriors' ``from_data``, the recursive constructors, ``update`` and
-``from_state_dict``).
+``from_state_dict``), and the library cases of the second hardening round (groups
+``hardening: ...``: samplers and MCMC diagnostics, the recursive estimators, Bingham,
+``sbc``, ``plot_sphere``, ``kl``, numbers in messages).
 
 Usage::
 
@@ -682,6 +684,191 @@ for _alg in FACTORIES:
         return bool(np.array_equal(a, b)), "continued bit-identically after an NPZ round trip"
 
     add_ok("state restores", f"{_alg}_restore_npz_roundtrip", _roundtrip)
+
+
+# ------------------------------------------------------------------ hardening: library
+def _register_hardening_library() -> None:
+    """Cases of the second hardening round in the library (not the posteriors' numerics
+    and not the command line): samplers and MCMC diagnostics, the recursive estimators'
+    damping, iteration bound and states, Bingham, ``sbc``, ``plot_sphere``, ``kl`` and the
+    way messages show numbers. Groups ``hardening: ...``."""
+    import bingham_bayes
+    import samplers
+    from bingham_bayes import kl, simulate_eiv
+    from bingham_bayes.approx.sbc import EIVModel, sbc
+    from bingham_bayes.distributions import _interface
+
+    # () where the warning does not exist (a campaign of an earlier commit): no match
+    MCMCConvergenceWarning = getattr(bingham_bayes, "MCMCConvergenceWarning", ())  # noqa: N806
+    g_s, g_r, g_o = "hardening: samplers+MCMC", "hardening: recursive", "hardening: other"
+    per_point = lambda x: -0.5 * x @ x  # noqa: E731
+    batched = lambda x: -0.5 * np.sum(x * x, axis=1)  # noqa: E731
+    rows_01 = lambda x: -0.5 * (x[0] ** 2 + x[1] ** 2)  # noqa: E731 (per point; reads rows)
+
+    def run(logp, m=2, **kw):
+        opts = dict(kernel=samplers.rwm.kernel(), chains=4, draws=20, warmup=20, progress=False)
+        return samplers.run(logp, np.zeros(m), **{**opts, **kw})
+
+    for name, arg, call, also in [
+        ("run_var_names_chain_draw", "var_names",
+         lambda: run(per_point, var_names=["chain", "draw"]), ()),
+        ("run_var_names_str_draw", "var_names", lambda: run(per_point, m=1, var_names="draw"), ()),
+        ("run_rng_random_state", "rng", lambda: run(per_point, rng=np.random.RandomState(0)), ()),
+        ("run_vectorized_per_point", "logdensity", lambda: run(per_point, vectorized=True),
+         ("vectorized=False",)),
+        ("run_vectorized_per_point_rows", "logdensity", lambda: run(rows_01, m=4, vectorized=True),
+         ("vectorized=False",)),
+        ("run_batched_not_vectorized", "logdensity", lambda: run(batched, vectorized=False),
+         ("vectorized=True",)),
+    ]:  # fmt: skip
+        add_refusal(g_s, name, arg, call, *also)
+
+    def _npt(N, seed=0):
+        D = simulate_eiv([1.5], N, Sigma=0.25 * np.eye(2), rng=seed)
+        return NormalPriorTLSPosterior.from_data(D, 0.25, prior=Normal([0.0], [[100.0]]))
+
+    def mcmc_n3_warns():
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            _npt(3).interval(0.95, method="mcmc", rng=0)
+        hit = [x for x in w if issubclass(x.category, MCMCConvergenceWarning)]
+        ok_ = bool(hit) and "`theta0`: R-hat" in str(hit[0].message)
+        return ok_, "N = 3: MCMCConvergenceWarning naming theta0" if ok_ else "no diagnostic"
+
+    def mcmc_carries_diagnostics():
+        post = _npt(200)
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            idata = _interface.run_mcmc(post.log_kernel, post.laplace(), draws=8000, rng=0,
+                                        var_names=["theta0"])  # fmt: skip
+        a = getattr(idata, "attrs", {})
+        ok_ = "rhat_max" in a and a["rhat_max"] <= 1.01 and not any(
+            issubclass(x.category, MCMCConvergenceWarning) for x in w
+        )
+        got = f"rhat_max {a.get('rhat_max')}, ess_bulk_min {a.get('ess_bulk_min')}"
+        return ok_, "N = 200: attrs " + got
+
+    add_ok(g_s, "mcmc_interval_n3_warns", mcmc_n3_warns)
+    add_ok(g_s, "mcmc_output_carries_rhat_ess", mcmc_carries_diagnostics)
+
+    # recursive: LM from a far prior mean, the iteration bound, states
+    D40 = simulate_eiv([1.0, 2.0], 40, Sigma=0.01, rng=0)
+    post40 = NormalPriorTLSPosterior.from_data(D40, 0.01, prior=Normal(np.zeros(2), np.eye(2)))
+
+    def lrtls_far_prior():
+        est = LRTLS(np.zeros(2), np.eye(2), noise_var=0.01).update_many(D40)
+        lap = post40.laplace()
+        z = np.abs(est.estimate - lap.mean) / lap.std
+        return bool(np.all(z < 0.01)), f"estimate {est.estimate}, batch mode {lap.mean}, |d|/sd {z}"
+
+    def vbrtls_far_prior():
+        D = simulate_eiv([2.0], 40, Sigma=0.01, rng=0)
+        vb = NormalPriorTLSPosterior.from_data(D, 0.01, prior=Normal([0.0], [[1.0]])).vb()
+        est = VBRTLS([0.0], [[1.0]], noise_var=0.01).update_many(D)
+        z = abs(est.estimate[0] - vb.mean[0]) / vb.std[0]
+        return bool(z < 0.05), f"estimate {est.estimate}, batch VB mean {vb.mean}, |d|/sd {z:.3g}"
+
+    def lrtls_i_max_huge():
+        est = LRTLS(np.zeros(2), np.eye(2), noise_var=0.01, i_max=10**9).update_many(D40)
+        z = np.abs(est.estimate - post40.map()) / post40.laplace().std
+        return bool(np.all(z < 1e-6)), f"returned; |estimate - MAP| / sd = {z}"
+
+    def rls_states_compare_equal():
+        a, b = RLS(2).state_dict(), RLS(2).state_dict()
+        same = all(np.array_equal(a[k], b[k]) for k in a)
+        back = RLS.from_state_dict(a).state_dict()
+        same = same and all(np.array_equal(a[k], back[k]) for k in a)
+        return same, f"noise_var {a['noise_var']!r}"
+
+    def rtls_made_states_restore():
+        est = RTLS(2, P0=1e300)
+        try:
+            with np.errstate(all="ignore"):
+                est.update_many(np.ones((2, 3)))
+        except FloatingPointError:
+            pass
+        state = est.state_dict()
+        back = RTLS.from_state_dict(state).state_dict()
+        return all(np.array_equal(state[k], back[k]) for k in state), "P0 = 1e300 state restores"
+
+    def rgtls_sigma_units():
+        S = _spd(3)
+        ref = RGTLS(S).update_many(_data(N=100, m=2, seed=4)).estimate
+        out = {c: RGTLS(c * S).update_many(_data(N=100, m=2, seed=4)).estimate
+               for c in (1e-300, 1e300, 4e307)}  # fmt: skip
+        err = max(_rel(v, ref) for v in out.values())
+        return err < 1e-12, f"largest relative change {err:.2g} over Sigma x 1e-300 .. 4e307"
+
+    def brgtls_sigma_1e300():
+        S = _spd(3)
+        D = _data(N=100, m=2, seed=4)
+        ref = BRGTLS(S).update_many(D)
+        est = BRGTLS(1e300 * S).update_many(D)
+        err = max(_rel(est.estimate, ref.estimate), _rel(est.precision * 1e300, ref.precision))
+        return err < 1e-10, f"relative change {err:.2g} (estimate, precision x 1e300)"
+
+    def _rtls_state(scale):
+        state = RTLS(2).update_many(_data(N=10, m=2, seed=1)).state_dict()
+        return RTLS.from_state_dict({**state, "Sigma": scale * state["Sigma"]})
+
+    for name, fn in [
+        ("LRTLS_far_prior_mean_default_settings", lrtls_far_prior),
+        ("VBRTLS_far_prior_mean_default_settings", vbrtls_far_prior),
+        ("LRTLS_i_max_1e9_returns_the_mode", lrtls_i_max_huge),
+        ("RLS_states_without_noise_var_compare_equal", rls_states_compare_equal),
+        ("RTLS_P0_1e300_state_restores", rtls_made_states_restore),
+        ("RGTLS_any_units_of_Sigma", rgtls_sigma_units),
+        ("BRGTLS_Sigma_1e300", brgtls_sigma_1e300),
+    ]:
+        add_ok(g_r, name, fn)
+    for name, arg, call in [
+        ("RTLS_P0_1e308", "P0", lambda: RTLS(2, P0=1e308)),
+        ("RLS_P0_1e-320", "P0", lambda: RLS(2, P0=1e-320)),
+        ("IILRTLS_shift_1e-320", "shift", lambda: IILRTLS(2, noise_var=1.0, shift=1e-320)),
+        ("RTLS_restore_Sigma_1e308", "state['Sigma']", lambda: _rtls_state(1e308)),
+        ("RTLS_restore_Sigma_2", "state['Sigma']", lambda: _rtls_state(2.0)),
+    ]:
+        add_refusal(g_r, name, arg, call)
+
+    # Bingham, sbc, plots, kl, numbers in messages
+    b3 = Bingham(np.diag([-60.0, -10.0, 0.0]))
+
+    def plot_transposed():
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        try:
+            return b3.plot_sphere(samples=b3.sample((50,), rng=0).T)
+        finally:
+            plt.close("all")
+
+    model = EIVModel(np.diag([-2.0, 0.0]), n_rows=20, noise_var=0.5, signal_var=4.0)
+
+    def nan_draws(D):
+        x = np.random.default_rng(0).normal(size=(199, 1))
+        x[3, 0] = np.nan
+        return x
+
+    for name, arg, call, also in [
+        ("Bingham_spread_overflows", "A", lambda: Bingham(np.diag([1.7e308, -1.7e308])), ()),
+        ("Bingham_mh_burn_2.5", "burn", lambda: _B.sample(3, method="mh", burn=2.5), ()),
+        ("plot_sphere_transposed_samples", "samples", plot_transposed, ("transposed",)),
+        ("kl_bingham_dims", "p", lambda: kl(Bingham(np.diag([-1.0, 0.0])), _B), ("`q`",)),
+        ("kl_normal_dims", "p", lambda: kl(_N, Normal([0.0], [[1.0]])), ("`q`",)),
+        ("sbc_nan_draws", "approximation",
+         lambda: sbc(nan_draws, model, n_sims=100, bins=10, rng=0), ()),
+        ("message_nan_entry_plain", "theta0", lambda: RLS(2, theta0=[np.nan, 0.0]), ("is nan",)),
+        ("message_nan_scalar_plain", "forgetting", lambda: RLS(2, forgetting=np.float64("nan")),
+         ("got nan",)),
+        ("message_float64_count_plain", "draws",
+         lambda: run(per_point, draws=np.float64(2.5)), ("got float64 2.5",)),
+    ]:  # fmt: skip
+        add_refusal(g_o, name, arg, call, *also)
+
+
+_register_hardening_library()
 
 
 # ------------------------------------------------------------------ main
