@@ -695,6 +695,7 @@ def _run_mcmc(posterior, lap: Normal, *, kernel, draws, chains, warmup, rng, pro
         rng=rng,
         progress=progress,
         var_names=list(names),
+        stacklevel=4,  # an MCMCConvergenceWarning points at the caller of compare()
     )
     x = _interface.mcmc_draws(idata, names)
     if chains > 1:

@@ -10,7 +10,8 @@ Every estimator in :mod:`bingham_bayes.recursive` is a :class:`RecursiveEstimato
   and :attr:`~RecursiveEstimator.posterior` a
   :class:`~bingham_bayes.distributions.normal.Normal` where the algorithm gives one;
 - :meth:`~RecursiveEstimator.state_dict` returns plain numpy arrays, floats, ints,
-  bools and strings (including the algorithm's name and ``m``), and
+  bools and strings (including the algorithm's name and ``m``; ``None`` for an optional
+  value not given, such as RLS's ``noise_var``), and
   :meth:`~RecursiveEstimator.from_state_dict` restores it exactly: continuing after a
   restore gives bit-identical results to never stopping.
 

@@ -59,3 +59,11 @@ def test_diagnostics_flag_chains_that_disagree_and_constant_chains():
     constant = az.from_dict(posterior={"c": np.ones((4, 500))})
     with pytest.warns(MCMCConvergenceWarning, match=r"`c`: R-hat nan"):
         _interface.mcmc_diagnostics(constant)
+
+
+def test_compare_warns_at_its_caller():
+    from bingham_bayes import compare
+
+    with pytest.warns(MCMCConvergenceWarning) as rec:
+        compare(_post(3), methods=("mcmc",), rng=0, progress=False)
+    assert rec[0].filename == __file__
