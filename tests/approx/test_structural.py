@@ -20,6 +20,7 @@ from bingham_bayes.approx.structural import (
     structural_posterior,
 )
 from bingham_bayes.distributions.normal import Normal
+from tests._fd import central_step
 
 
 def data_with_covariate(rng, n=80):
@@ -75,11 +76,12 @@ def test_prior_inverse_wishart_and_jacobian():
         iw = stats.invwishart(df=5.0, scale=Psi).logpdf(T)
         # Jacobian of phi[-3:] (log-Cholesky) -> (T00, T10, T11) by central differences
         J = np.empty((3, 3))
+        h = float(central_step(1.0))  # log-Cholesky coordinates: unit scale (tests/_fd.py)
         for j in range(3):
             e = np.zeros(mod.dim)
-            e[-3 + j] = 1e-6
+            e[-3 + j] = h
             Tp, Tm = mod.unpack(phi + e)["T"], mod.unpack(phi - e)["T"]
-            dT = (Tp - Tm) / 2e-6
+            dT = (Tp - Tm) / (2 * h)
             J[:, j] = [dT[0, 0], dT[1, 0], dT[1, 1]]
         vals.append(mod.logprior(phi) - iw - np.log(abs(np.linalg.det(J))))
     np.testing.assert_allclose(vals, vals[0], rtol=0, atol=1e-7)

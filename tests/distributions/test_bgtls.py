@@ -21,6 +21,7 @@ from bingham_bayes.approx.eiv import eiv_normal
 from bingham_bayes.distributions.bgtls import BGTLSPosterior, conjugate_prior, simulate_eiv
 from bingham_bayes.distributions.bingham import Bingham
 from bingham_bayes.distributions.normal import Normal
+from tests._fd import second_rtol, second_step
 
 # the module (``bingham_bayes.tls`` may be re-exported as the function of that name)
 T = importlib.import_module("bingham_bayes.tls")
@@ -71,10 +72,12 @@ def _torch_hess(f, theta):
     return torch.autograd.functional.hessian(f, torch.tensor(theta)).numpy()
 
 
-def _fd_hess(fun, x, h=1e-4):
+def _fd_hess(fun, x, scale):
+    """Central second differences, steps from the error model (tests/_fd.py)."""
     m = x.size
+    h = second_step(scale, abs(fun(x)))
     H = np.empty((m, m))
-    E = np.eye(m) * h
+    E = np.diag(h)
     for i in range(m):
         for j in range(m):
             H[i, j] = (
@@ -82,7 +85,7 @@ def _fd_hess(fun, x, h=1e-4):
                 - fun(x + E[i] - E[j])
                 - fun(x - E[i] + E[j])
                 + fun(x - E[i] - E[j])
-            ) / (4 * h * h)
+            ) / (4 * h[i] * h[j])
     return H
 
 
@@ -137,8 +140,10 @@ def test_laplace_precision_vs_finite_differences_and_autograd(m):
     D, S, p = _post(seed=10 + m, m=m, N=150)
     th = p.map()
     P = p.laplace().precision
-    fd = -_fd_hess(lambda x: float(p.log_kernel(x)), th)
-    np.testing.assert_allclose(P, fd, rtol=1e-6, atol=1e-6 * np.abs(P).max())
+    sd = np.sqrt(np.diag(np.linalg.inv(P)))
+    fd = -_fd_hess(lambda x: float(p.log_kernel(x)), th, sd)
+    tol = second_rtol(abs(float(p.log_kernel(th))))
+    np.testing.assert_allclose(P, fd, rtol=tol, atol=tol * np.abs(P).max())
     ag = -_torch_hess(_torch_log_kernel(D, S), th)
     np.testing.assert_allclose(P, ag, rtol=1e-9, atol=1e-12 * np.abs(P).max())
     # simplification at the MAP: 2 (f Sigma_11 - Omega_11) / b

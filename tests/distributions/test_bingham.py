@@ -21,6 +21,7 @@ from scipy import integrate, special, stats
 
 from bingham_bayes import Bingham
 from bingham_bayes.special import normalizer as nz
+from tests._fd import central_step
 
 matplotlib.use("Agg")
 
@@ -146,7 +147,8 @@ def test_gradient_vs_finite_differences_and_second_moment():
     b = bingham([-30.0, -4.0, -1.0, 0.0], seed=3)
     g = b.grad_log_normalizer()
     conc = b.concentrations
-    eps = 1e-5
+    # derivatives (second moments, in [0, 1]) change on a unit scale of the concentrations
+    eps = float(central_step(1.0, abs(nz.log_normalizer(conc))))
     for i in range(4):
         e = np.zeros(4)
         e[i] = eps

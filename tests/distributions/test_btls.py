@@ -18,6 +18,7 @@ from bingham_bayes.distributions.bingham import Bingham
 from bingham_bayes.distributions.btls import BTLSPosterior, NormalPriorTLSPosterior
 from bingham_bayes.distributions.normal import Normal
 from bingham_bayes.simulate import simulate_eiv
+from tests._fd import second_rtol, second_step
 
 
 def eiv_data(rng, N, theta, s2):
@@ -140,19 +141,21 @@ def test_btls_laplace_precision_vs_autograd_and_fd(jacobian):
     assert np.max(np.abs(g.numpy())) < 1e-6 * max(1.0, np.max(np.abs(lap.precision)))
     # finite differences of the package's own logpdf (jacobian=True)
     if jacobian:
-        eps = 1e-4
         m = post.dim
+        # steps from the error model (tests/_fd.py): scale = the Laplace sd
+        ratio = abs(float(post.logpdf(lap.mean)))
+        h = second_step(np.sqrt(np.diag(lap.cov)), ratio)
         fd = np.zeros((m, m))
         for i in range(m):
             for j in range(m):
-                e_i, e_j = np.eye(m)[i] * eps, np.eye(m)[j] * eps
+                e_i, e_j = np.eye(m)[i] * h[i], np.eye(m)[j] * h[j]
                 fd[i, j] = (
                     post.logpdf(lap.mean + e_i + e_j)
                     - post.logpdf(lap.mean + e_i - e_j)
                     - post.logpdf(lap.mean - e_i + e_j)
                     + post.logpdf(lap.mean - e_i - e_j)
-                ) / (4 * eps**2)
-        np.testing.assert_allclose(lap.precision, -fd, rtol=1e-4)
+                ) / (4 * h[i] * h[j])
+        np.testing.assert_allclose(lap.precision, -fd, rtol=max(1e-4, second_rtol(ratio)))
 
 
 def test_thesis_eq_5_22_is_half_hessian_with_xi_equal_omega():

@@ -42,6 +42,7 @@ from bingham_bayes import (
 )
 from bingham_bayes.approx.ground_truth import GroundTruth, ground_truth
 from bingham_bayes.simulate import simulate_eiv
+from tests._fd import central_step, second_step
 
 P, M, C, S, A, DEP = "property", "method", "classmethod", "staticmethod", "attribute", "deprecated"
 
@@ -482,20 +483,24 @@ def test_laplace_precision_is_minus_the_hessian(name):
     q = dist.laplace()
     dim = dist.dim
     mu = q.mean
-    eps = 1e-4
+    # steps from the error model (tests/_fd.py): scale = the Laplace sd of each coordinate
+    ratio = abs(float(logdens(mu)))
+    sd = np.sqrt(np.diag(q.cov))
+    h1, h2 = central_step(sd, ratio), second_step(sd, ratio)
     fd = np.zeros((dim, dim))
     grad = np.zeros(dim)
     for i in range(dim):
-        ei = np.eye(dim)[i] * eps
-        grad[i] = (logdens(mu + ei) - logdens(mu - ei)) / (2 * eps)
+        ei = np.eye(dim)[i] * h1[i]
+        grad[i] = (logdens(mu + ei) - logdens(mu - ei)) / (2 * h1[i])
+        ei = np.eye(dim)[i] * h2[i]
         for j in range(dim):
-            ej = np.eye(dim)[j] * eps
+            ej = np.eye(dim)[j] * h2[j]
             fd[i, j] = (
                 logdens(mu + ei + ej)
                 - logdens(mu + ei - ej)
                 - logdens(mu - ei + ej)
                 + logdens(mu - ei - ej)
-            ) / (4 * eps**2)
+            ) / (4 * h2[i] * h2[j])
     scale = max(1.0, float(np.max(np.abs(fd))))
     assert np.max(np.abs(grad)) < 1e-5 * scale
     np.testing.assert_allclose(q.precision, -fd, rtol=1e-4, atol=1e-6 * scale)

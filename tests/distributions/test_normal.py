@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from bingham_bayes.distributions.normal import Normal, fuse
+from tests._fd import central_rtol, central_step
 
 
 def _spd(rng, m, scale=1.0):
@@ -93,9 +94,13 @@ def test_precision_marginal_and_gradient():
     np.testing.assert_allclose(mq.mean, [3.0, 1.0])
     np.testing.assert_allclose(mq.cov, cov[np.ix_([2, 0], [2, 0])])
     x = np.array([0.3, -0.2, 1.0])
-    h = 1e-6
-    fd = [(q.logpdf(x + h * e) - q.logpdf(x - h * e)) / (2 * h) for e in np.eye(3)]
-    np.testing.assert_allclose(q.grad_logpdf(x), fd, rtol=1e-7)
+    # steps and tolerance from the error model (tests/_fd.py): scale = the marginal sd
+    ratio = abs(q.logpdf(x))
+    h = central_step(np.sqrt(np.diag(q.cov)), ratio)
+    fd = [(q.logpdf(x + hi * e) - q.logpdf(x - hi * e)) / (2 * hi)
+          for e, hi in zip(np.eye(3), h, strict=True)]  # fmt: skip
+    g = q.grad_logpdf(x)
+    np.testing.assert_allclose(g, fd, rtol=0, atol=central_rtol(ratio) * np.abs(g).max())
     assert q.mode.tolist() == q.mean.tolist()
 
 

@@ -9,6 +9,7 @@ from scipy import optimize
 from bingham_bayes.distributions.btls import BTLSPosterior
 from papers.thesis import battery
 from papers.thesis.battery import AWTLS
+from tests._fd import second_step
 
 
 def test_quick_run_writes_png_and_json(tmp_path):
@@ -67,14 +68,14 @@ def test_awtls_with_proportional_variances_is_weighted_tls():
         return np.sum((D[:, 1] - Q * D[:, 0]) ** 2 / (vy + Q**2 * vx))
 
     ref = optimize.minimize_scalar(wtls, bracket=(5.0, 15.0), tol=1e-12).x
-    h = 1e-4 * ref
+    h = float(second_step(ref))  # step from the error model (tests/_fd.py)
     hess = (wtls(ref + h) - 2 * wtls(ref) + wtls(ref - h)) / h**2
     assert q == pytest.approx(ref, rel=1e-8)
     assert v == pytest.approx(2.0 / hess, rel=1e-5)
     # a cost with a finite-difference second derivative: the Hessian formula
     a = AWTLS(k=0.5).update(D[:, 0], D[:, 1], vx, vy)
     r = 0.5 * q
-    hr = 1e-4
+    hr = float(second_step(r))
     jpp = (a.cost(r + hr) - 2 * a.cost(r) + a.cost(r - hr)) / hr**2
     assert 2.0 / (0.25 * jpp) == pytest.approx(v, rel=1e-5)
 

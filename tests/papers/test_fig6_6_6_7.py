@@ -19,6 +19,7 @@ if str(ROOT) not in sys.path:  # papers/ is not part of the installed package
     sys.path.insert(0, str(ROOT))
 
 from papers.thesis import _runner, fig6_6_6_7  # noqa: E402
+from tests._fd import second_step  # noqa: E402
 
 
 def serial_map(fn, items, desc=None):
@@ -91,6 +92,8 @@ def test_joint_map_against_brute_force():
         F = fig6_6_6_7.joint(x, Om1[k], Om2[k])[0]
         assert mu[k] == pytest.approx(x[np.argmax(F)], abs=2e-5)
         # Laplace variance = -1 / F'' by central differences of F
-        h = 1e-4
+        # step from the error model (tests/_fd.py): scale = the Laplace sd
+        ratio = abs(float(fig6_6_6_7.joint(mu[k], Om1[k], Om2[k])[0]))
+        h = float(second_step(np.sqrt(var[k]), ratio))
         f = [float(fig6_6_6_7.joint(mu[k] + s * h, Om1[k], Om2[k])[0]) for s in (-1, 0, 1)]
         assert -1.0 / ((f[0] - 2 * f[1] + f[2]) / h**2) == pytest.approx(var[k], rel=1e-5)

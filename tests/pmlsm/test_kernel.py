@@ -39,9 +39,28 @@ def _run(args, env, user=None):
     cmd = [sys.executable, "-c", _PROBE, *args]
     if user is not None:
         cmd = ["setpriv", f"--reuid={user}", f"--regid={user}", "--clear-groups", *cmd]
-    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    # cwd "/": the unprivileged user may not be able to enter the checkout
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd="/")
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1]), out.stderr
+
+
+def _unreachable(user: int, paths: list[Path], env: dict) -> str | None:
+    """Why ``user`` cannot run this interpreter on ``paths`` (None when it can).
+
+    A checkout or virtual environment inside a folder other users cannot enter (a private
+    temporary folder, root's home) is out of the unprivileged user's reach: the test
+    cannot run there, which says nothing about the kernel cache.
+    """
+    probe = "import os, sys, numpy, scipy, numba; [os.listdir(p) for p in sys.argv[1:]]"
+    cmd = ["setpriv", f"--reuid={user}", f"--regid={user}", "--clear-groups",
+           sys.executable, "-c", probe, *map(str, paths)]  # fmt: skip
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd="/")
+    if out.returncode == 0:
+        return None
+    if "Permission denied" in out.stderr or "PermissionError" in out.stderr:
+        return out.stderr.strip().splitlines()[-1]
+    raise AssertionError(out.stderr)
 
 
 def _env(home: Path) -> dict:
@@ -89,6 +108,9 @@ def test_kernel_cache_works_from_a_read_only_install():
         for p in [site, *site.rglob("*")]:
             p.chmod(0o555 if p.is_dir() else 0o444)
         env = _env(home)
+        if user is not None and (why := _unreachable(user, [site, home], env)):
+            pytest.skip(f"user {user} (nobody) cannot reach the interpreter, its packages "
+                        f"or the temporary folder {base}: {why}")  # fmt: skip
         first, err1 = _run([str(site)], env, user)
         second, err2 = _run([str(site)], env, user)
         assert first["kernel_file"].startswith(str(site))

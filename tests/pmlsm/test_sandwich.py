@@ -19,6 +19,7 @@ from bingham_bayes.pmlsm import (
     synthesized_covariance,
 )
 from bingham_bayes.pmlsm import sandwich as sw
+from tests._fd import central_step
 
 PARAMS = PMLSMParams.table_7_1()
 THETA = PARAMS.theta
@@ -53,11 +54,13 @@ def test_row_jacobians_are_the_rows_and_their_derivatives(noisy, form):
     k_e = math.pi / noisy.pole_pitch
     D1, D2 = synthesize(noisy, form=form)
     mid = form == "midpoint"
+    # step from the error model: eps^(1/3) times the size of each signal channel
+    steps = central_step(np.abs(sig).max(axis=0))
     for k in (1, 77, 599):
         d, Jp, Jc = sw.row_jacobians(sig[k - 1], sig[k], noisy.T_s, k_e, mid)
         np.testing.assert_allclose(d, np.r_[D1[k - 1], D2[k - 1]], rtol=1e-13, atol=0)
         for c in range(5):
-            h = 1e-6 * max(1.0, abs(sig[k, c]))
+            h = steps[c]
             e = np.zeros(5)
             e[c] = h
             fd_c = (sw.row_jacobians(sig[k - 1], sig[k] + e, noisy.T_s, k_e, mid)[0]
@@ -81,8 +84,9 @@ def test_gram_jacobians_by_finite_differences(noisy):
     k = 300
     d, Jp, Jc = sw.row_jacobians(sig[k - 1], sig[k], noisy.T_s, k_e, True)
     Pp, Pc = sw.gram_jacobians(d, Jp, Jc)
+    steps = central_step(np.abs(sig).max(axis=0))  # eps^(1/3) times each channel's size
     for c in range(5):
-        h = 1e-6 * max(1.0, abs(sig[k, c]))
+        h = steps[c]
         e = np.zeros(5)
         e[c] = h
         fd_c = (vech(sig[k - 1], sig[k] + e) - vech(sig[k - 1], sig[k] - e)) / (2 * h)
@@ -105,9 +109,13 @@ def test_score_matrix_is_the_gradient(noisy, eq):
         return -0.5 * (t @ C @ t) / (t @ S @ t)
 
     grad = sw.score_matrix(th, S) @ _vech(C, pairs)
-    fd = np.array([(f(th + h * e) - f(th - h * e)) / (2 * h)
-                   for e, h in zip(np.eye(th.size), 1e-6 * np.abs(th), strict=True)])  # fmt: skip
-    np.testing.assert_allclose(grad, fd, rtol=1e-6)
+    # complex-step derivative: Im f(x + i h e) / h has no subtractive cancellation, so it
+    # is exact to round-off of f whatever the step (f is rational in theta, hence analytic)
+    h = 1e-30 * np.abs(th)
+    cs = np.array([f(th + 1j * hi * e).imag / hi for e, hi in zip(np.eye(th.size), h, strict=True)])
+    # |f| / |theta f'| is up to 2e4 here, so both sides carry round-off of about
+    # 2e4 eps = 5e-12 (a central difference, even at its error-model step, about 1e-8)
+    np.testing.assert_allclose(grad, cs, rtol=1e-10)
     # and the sum of the per-row scores -(r/b) x + (r/b)^2 (S t)_x
     t = np.append(th, -1.0)
     b = t @ S @ t

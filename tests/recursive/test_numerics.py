@@ -26,6 +26,7 @@ from bingham_bayes.approx import vb1d
 from bingham_bayes.recursive import BRGTLS, IILRTLS, RGTLS, RLS, RTLS
 from bingham_bayes.recursive._base import information_step, ratio_derivatives_1
 from bingham_bayes.recursive.btls import _faddeeva_derivatives, elbo_derivatives
+from tests._fd import central_step, second_step
 
 P_BASED = {
     "RLS": lambda **kw: RLS(3, **kw),
@@ -239,12 +240,16 @@ def test_cubature_elbo_derivatives_match_an_independent_numpy_rule_and_differenc
 
     z = np.array([mu[0], mu[1], cov[0, 0], cov[1, 0], cov[1, 1]])
     assert val == pytest.approx(elbo_np(z), rel=1e-12)
-    h = 1e-5 * np.array([1.0, 1.0, 0.05, 0.01, 0.03])
+    # steps from the error model (tests/_fd.py) on the scales of (mu, cov) entries
+    scale, ratio = np.array([1.0, 1.0, 0.05, 0.01, 0.03]), abs(elbo_np(z))
+    h = central_step(scale, ratio)
     E = np.diag(h)
     g_fd = np.array(
         [(elbo_np(z + e) - elbo_np(z - e)) / (2 * hi) for e, hi in zip(E, h, strict=True)]
     )
     np.testing.assert_allclose(g, g_fd, rtol=1e-6, atol=1e-6 * np.abs(g).max())
+    h = second_step(scale, ratio)
+    E = np.diag(h)
     H_fd = np.array(
         [
             [

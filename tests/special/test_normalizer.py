@@ -28,6 +28,7 @@ import pytest
 from scipy import integrate
 
 from bingham_bayes.special import normalizer as nz
+from tests._fd import central_step
 
 
 def _hp(fn):
@@ -288,7 +289,9 @@ def test_gradient_and_hessian_vs_finite_differences(d):
     lam = np.concatenate([[0.0], -(10 ** rng.uniform(-1, 2, size=d - 1))])
     g = nz.grad_log_normalizer(lam)
     h = nz.hess_log_normalizer(lam)
-    eps = 1e-5
+    # the log normalizer's derivatives (second moments, in [0, 1]) change on a unit scale of
+    # the concentrations: step from the error model (tests/_fd.py)
+    eps = float(central_step(1.0, abs(nz.log_normalizer_contour(lam))))
     for i in range(d):
         e = np.zeros(d)
         e[i] = eps
