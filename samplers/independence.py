@@ -19,6 +19,11 @@ state, so each chain draws them, with their log densities, a block of steps at a
 (:class:`samplers.base.RandomBlocks`); a step is then one batched log-density call and a
 few elementwise operations.
 
+:func:`sample` goes further: since nothing about a proposal depends on the chain, it
+draws every proposal of every chain and evaluates the target on all of them in one
+batched call; only the accept / reject scan, a comparison of log weights, stays
+sequential. It is the fast path for a target that evaluates many points at once.
+
 References
 ----------
 K. L. Mengersen, R. L. Tweedie (1996), "Rates of convergence of the Hastings and
@@ -48,6 +53,8 @@ __all__ = [
     "random",
     "step",
     "kernel",
+    "IndependenceSample",
+    "sample",
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -515,6 +522,200 @@ def kernel(mean: ArrayLike, cov: ArrayLike, *, df: float | None = None) -> Kerne
         return step(random, state, logdensity)
 
     return Kernel("independence", _init, _step, _random)
+
+
+#: points per batched log-density call of :func:`sample` (bounds its memory, not its result)
+_SAMPLE_BATCH = 1 << 18
+
+
+@dataclass(frozen=True)
+class IndependenceSample:
+    """Draws of :func:`sample`: ``chains`` independence Metropolis chains.
+
+    Parameters
+    ----------
+    draws : numpy.ndarray, shape (chains, draws, m)
+        The chains' states after each kept step (warm-up discarded).
+    logdensity : numpy.ndarray, shape (chains, draws)
+        Log target density at ``draws``.
+    accepted : numpy.ndarray of bool, shape (chains, draws)
+        Whether each kept step accepted its proposal.
+    """
+
+    draws: np.ndarray
+    logdensity: np.ndarray
+    accepted: np.ndarray
+
+    @property
+    def acceptance_rate(self) -> float:
+        """Fraction of accepted proposals over the kept steps of all chains."""
+        return float(self.accepted.mean())
+
+    def to_inference_data(self, var_names: str | Sequence[str] = "x") -> Any:
+        """ArviZ ``InferenceData``: the draws, ``lp`` and ``accepted`` in ``sample_stats``.
+
+        Parameters
+        ----------
+        var_names : str or sequence of str, optional
+            One name for a vector variable of shape ``(m,)``, or ``m`` names of scalar
+            variables; default ``"x"``.
+
+        Returns
+        -------
+        arviz.InferenceData
+            ``posterior`` and ``sample_stats`` groups.
+
+        Raises
+        ------
+        ValueError
+            If a sequence of names does not have ``m`` entries.
+        """
+        import arviz as az  # heavy: imported only here
+
+        m = self.draws.shape[2]
+        if isinstance(var_names, str):
+            posterior = {var_names: self.draws}
+        else:
+            names = list(var_names)
+            if len(names) != m:
+                raise ValueError(f"`var_names` must have m = {m} names; got {len(names)}")
+            posterior = {n: self.draws[:, :, i] for i, n in enumerate(names)}
+        stats = {"lp": self.logdensity, "accepted": self.accepted}
+        return az.from_dict(posterior=posterior, sample_stats=stats)
+
+
+def sample(
+    logdensity: LogDensity,
+    proposal: Proposal,
+    *,
+    chains: int = 4,
+    draws: int = 1000,
+    warmup: int = 20,
+    rng: np.random.Generator | int | None = None,
+) -> IndependenceSample:
+    """Run ``chains`` independence Metropolis chains with batched target evaluations.
+
+    Every chain starts at a draw of the proposal. All ``chains * (1 + warmup + draws)``
+    proposals are drawn first (per chain: :meth:`Proposal.raw`, then the uniforms), the
+    target is evaluated on them in batched calls of up to 262,144 points, and the accept /
+    reject scan runs over the log weights ``w = logdensity - proposal.logpdf``: a step
+    accepts its proposal ``y`` with probability ``min(1, exp(w(y) - w(x)))``. The chains
+    are those of :func:`step` (the same transition), not a different algorithm; only the
+    order of the work differs.
+
+    Parameters
+    ----------
+    logdensity : callable
+        Unnormalised log density on R^m (Lebesgue measure), batched ``(k, m) -> (k,)``.
+        NaN counts as ``-inf`` (rejected).
+    proposal : Proposal
+        From :func:`proposal`: a normal or Student-t with heavier tails than the target
+        (a Laplace fit with 1.5 x its covariance and a few degrees of freedom).
+    chains : int, optional
+        Number of chains (default 4).
+    draws : int, optional
+        Kept steps per chain (default 1000).
+    warmup : int, optional
+        Discarded steps per chain after the start (default 20: a chain that starts at a
+        draw of a proposal with bounded weights forgets its start geometrically fast).
+    rng : numpy.random.Generator or int, optional
+        Seed or generator; chain ``c`` uses the ``c``-th of ``rng.spawn(chains)``.
+
+    Returns
+    -------
+    IndependenceSample
+        Draws ``(chains, draws, m)``, their log densities and the acceptances;
+        ``.to_inference_data()`` for ArviZ.
+
+    Raises
+    ------
+    TypeError
+        If ``logdensity`` is not callable, ``proposal`` is not a :class:`Proposal`, a
+        count is not an integer, or ``rng`` cannot seed a generator.
+    ValueError
+        If ``chains`` or ``draws`` < 1 or ``warmup`` < 0, ``logdensity`` does not map
+        ``(k, m)`` to ``(k,)`` real values or returns ``+inf``, or a chain finds no point
+        of finite log density in its start and warm-up.
+
+    Examples
+    --------
+    A standard normal target with a Student-t proposal:
+
+    >>> import numpy as np
+    >>> from samplers import independence
+    >>> q = independence.proposal(np.zeros(2), 1.5 * np.eye(2), df=4.0)
+    >>> res = independence.sample(lambda x: -0.5 * np.sum(x * x, axis=-1), q,
+    ...                           chains=8, draws=2000, rng=1)
+    >>> res.draws.shape
+    (8, 2000, 2)
+    >>> bool(abs(res.draws.mean()) < 0.05), round(res.acceptance_rate, 2)
+    (True, 0.71)
+    """
+    _validate.check_callable(logdensity, "logdensity")
+    _check_proposal(proposal)
+    n_chains = _validate.as_int(chains, "chains", minimum=1)
+    n_draws = _validate.as_int(draws, "draws", minimum=1)
+    n_warm = _validate.as_int(warmup, "warmup", minimum=0)
+    gens = _validate.as_generator(rng).spawn(n_chains)
+    m, steps = proposal.dim, 1 + n_warm + n_draws
+    raw = [(*proposal.raw(g, steps), g.random(steps)) for g in gens]
+    parts = [np.stack([r[k] for r in raw]) for k in range(len(raw[0]))]
+    y, lq = proposal.from_normals(*parts[:-1])  # (chains, steps, m), (chains, steps)
+    log_u = np.log1p(-parts[-1])  # log(1 - U), U in [0, 1): finite, the law of log U
+    flat = y.reshape(-1, m)
+    lp = np.concatenate([
+        _validate.step_logdensities(logdensity, flat[i : i + _SAMPLE_BATCH])
+        for i in range(0, flat.shape[0], _SAMPLE_BATCH)
+    ]).reshape(n_chains, steps)  # fmt: skip
+    lw = lp - lq
+    index, accepted = _scan(lw, log_u)
+    keep = slice(1 + n_warm, None)
+    rows = np.arange(n_chains)[:, None]
+    idx = index[:, keep]
+    out = IndependenceSample(y[rows, idx], lp[rows, idx], accepted[:, keep])
+    stuck = np.flatnonzero(~np.isfinite(out.logdensity[:, 0]))
+    if stuck.size:
+        raise ValueError(
+            f"chain {int(stuck[0])} found no point of finite `logdensity` in its start and "
+            f"{n_warm} warm-up proposals: increase `warmup`, or widen the proposal"
+        )
+    return out
+
+
+def _scan(lw: np.ndarray, log_u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Accept / reject scan: the index of each step's state, and whether it accepted.
+
+    Step 0 is the start (a chain whose start has ``lw = -inf`` accepts the first finite
+    proposal: ``-inf - (-inf)`` is NaN, counted as acceptance). Few chains: a loop over
+    Python floats per chain (faster than numpy on tiny arrays); many: numpy over chains.
+    """
+    n, steps = lw.shape
+    index = np.empty((n, steps), dtype=np.intp)
+    accepted = np.zeros((n, steps), dtype=bool)
+    accepted[:, 0] = True
+    index[:, 0] = 0
+    if n <= 16:
+        for c in range(n):
+            w, u = lw[c].tolist(), log_u[c].tolist()
+            cur, at, idx, acc = w[0], 0, [0] * steps, [True] * steps
+            for s in range(1, steps):
+                r = w[s] - cur
+                if r >= 0 or u[s] < r or r != r:  # r != r: NaN, a start outside the support
+                    cur, at = w[s], s
+                else:
+                    acc[s] = False
+                idx[s] = at
+            index[c], accepted[c] = idx, acc
+        return index, accepted
+    cur, at = lw[:, 0].copy(), np.zeros(n, dtype=np.intp)
+    with np.errstate(invalid="ignore"):
+        for s in range(1, steps):
+            r = lw[:, s] - cur
+            a = (r >= 0) | (log_u[:, s] < r) | np.isnan(r)
+            cur = np.where(a, lw[:, s], cur)
+            at = np.where(a, s, at)
+            index[:, s], accepted[:, s] = at, a
+    return index, accepted
 
 
 def _check_proposal(proposal: Any) -> None:

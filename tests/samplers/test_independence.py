@@ -200,3 +200,78 @@ def test_init_checks():
             warmup=0,
             progress=False,
         )
+
+
+# ------------------------------------------------------- sample(): batched evaluation
+@pytest.mark.parametrize("chains", [4, 64])  # the per-chain loop and the numpy scan
+def test_sample_correlated_normal_moments(chains):
+    q = independence.proposal(NORMAL_MEAN, 1.5 * NORMAL_COV, df=5.0)
+    res = independence.sample(normal_rows, q, chains=chains, draws=80_000 // chains, rng=11)
+    x = res.draws
+    assert x.shape == (chains, 80_000 // chains, 2)
+    for i in range(2):
+        assert_mc_close(x[:, :, i], NORMAL_MEAN[i])
+        assert_mc_close((x[:, :, i] - NORMAL_MEAN[i]) ** 2, NORMAL_COV[i, i])
+    d = x - NORMAL_MEAN
+    assert_mc_close(d[:, :, 0] * d[:, :, 1], NORMAL_COV[0, 1])
+    np.testing.assert_array_equal(res.logdensity, normal_rows(x))
+
+
+@pytest.mark.parametrize("chains", [4, 64])
+def test_sample_skewed_1d_moments_from_quadrature(chains):
+    q = independence.proposal([0.6], [[1.0]], df=4.0)
+    res = independence.sample(skewed_rows, q, chains=chains, draws=40_000 // chains, rng=12)
+    assert_mc_close(res.draws[:, :, 0], SKEWED_MEAN)
+    assert_mc_close((res.draws[:, :, 0] - SKEWED_MEAN) ** 2, SKEWED_VAR)
+    assert 0.3 < res.acceptance_rate < 1.0
+
+
+def test_sample_scan_paths_agree_and_follow_the_metropolis_rule(rng):
+    """The per-chain loop (<= 16 chains) and the numpy scan give the same chains, and a
+    step moves exactly when log u < w(y) - w(x)."""
+    lw = rng.standard_normal((40, 300))
+    lw[3, :5] = -np.inf  # a start outside the support: the first finite proposal is taken
+    log_u = np.log(rng.random((40, 300)))
+    i_np, a_np = independence._scan(lw, log_u)
+    parts = [independence._scan(lw[k : k + 8], log_u[k : k + 8]) for k in range(0, 40, 8)]
+    np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), i_np)
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts]), a_np)
+    assert i_np[3, 5] == 5 and a_np[3, 5]
+    for c in (0, 17):
+        for s in range(1, 300):
+            prev = lw[c, i_np[c, s - 1]]
+            assert a_np[c, s] == (log_u[c, s] < lw[c, s] - prev or lw[c, s] >= prev)
+
+
+def test_sample_is_reproducible_and_converts_to_inference_data():
+    q = independence.proposal(np.zeros(2), 2.0 * np.eye(2), df=4.0)
+    a = independence.sample(normal_rows, q, chains=3, draws=50, rng=5)
+    b = independence.sample(normal_rows, q, chains=3, draws=50, rng=5)
+    np.testing.assert_array_equal(a.draws, b.draws)
+    idata = a.to_inference_data(["u", "v"])
+    np.testing.assert_array_equal(idata.posterior["v"].values, a.draws[:, :, 1])
+    assert idata.sample_stats["accepted"].shape == (3, 50)
+    assert a.to_inference_data().posterior["x"].shape == (3, 50, 2)
+
+
+def test_sample_checks_its_arguments():
+    q = independence.proposal(np.zeros(1), np.eye(1))
+    with pytest.raises(TypeError, match="`logdensity`"):
+        independence.sample(None, q)
+    with pytest.raises(TypeError, match="`proposal`"):
+        independence.sample(skewed_rows, "normal")
+    with pytest.raises(ValueError, match="`chains` must be >= 1"):
+        independence.sample(skewed_rows, q, chains=0)
+    with pytest.raises(TypeError, match="`draws` must be an integer"):
+        independence.sample(skewed_rows, q, draws=10.0)
+    with pytest.raises(ValueError, match="`warmup` must be >= 0"):
+        independence.sample(skewed_rows, q, warmup=-1)
+    with pytest.raises(ValueError, match="must map points of shape"):
+        independence.sample(lambda x: x, independence.proposal(np.zeros(2), np.eye(2)))
+    with pytest.raises(ValueError, match=r"\+inf"):
+        independence.sample(lambda x: np.full(len(x), np.inf), q)
+    with pytest.raises(ValueError, match="finite `logdensity`"):
+        independence.sample(lambda x: np.full(len(x), -np.inf), q, warmup=3)
+    with pytest.raises(ValueError, match="m = 2 names"):
+        independence.sample(normal_rows, independence.proposal(np.zeros(2), np.eye(2)),
+                            draws=5).to_inference_data(["a"])  # fmt: skip
