@@ -685,36 +685,35 @@ def sample(
 def _scan(lw: np.ndarray, log_u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Accept / reject scan: the index of each step's state, and whether it accepted.
 
-    Step 0 is the start (a chain whose start has ``lw = -inf`` accepts the first finite
-    proposal: ``-inf - (-inf)`` is NaN, counted as acceptance). Few chains: a loop over
-    Python floats per chain (faster than numpy on tiny arrays); many: numpy over chains.
+    Step ``s`` accepts when ``log_u[s] < lw[s] - w`` or ``lw[s] >= w``, ``w`` the log
+    weight of the current state; step 0 is the start. A start with ``lw = -inf`` accepts
+    the next proposal (``-inf - (-inf)`` is NaN, counted as acceptance). Few chains: a
+    loop over Python floats per chain (faster than numpy on tiny arrays); many: numpy over
+    chains. The state's index is the running maximum of the accepted steps' indices.
     """
     n, steps = lw.shape
-    index = np.empty((n, steps), dtype=np.intp)
-    accepted = np.zeros((n, steps), dtype=bool)
-    accepted[:, 0] = True
-    index[:, 0] = 0
+    accepted = np.empty((n, steps), dtype=bool)
+    key = lw - log_u  # log_u < lw - w  <=>  w < key (and key >= lw: log_u <= 0)
     if n <= 16:
         for c in range(n):
-            w, u = lw[c].tolist(), log_u[c].tolist()
-            cur, at, idx, acc = w[0], 0, [0] * steps, [True] * steps
-            for s in range(1, steps):
-                r = w[s] - cur
-                if r >= 0 or u[s] < r or r != r:  # r != r: NaN, a start outside the support
-                    cur, at = w[s], s
+            acc = [True]
+            push = acc.append
+            cur = float(lw[c, 0])
+            for k, w in zip(key[c, 1:].tolist(), lw[c, 1:].tolist(), strict=True):
+                if cur < k or w >= cur:
+                    cur = w
+                    push(True)
                 else:
-                    acc[s] = False
-                idx[s] = at
-            index[c], accepted[c] = idx, acc
-        return index, accepted
-    cur, at = lw[:, 0].copy(), np.zeros(n, dtype=np.intp)
-    with np.errstate(invalid="ignore"):
+                    push(False)
+            accepted[c] = acc
+    else:
+        accepted[:, 0] = True
+        cur = lw[:, 0].copy()
         for s in range(1, steps):
-            r = lw[:, s] - cur
-            a = (r >= 0) | (log_u[:, s] < r) | np.isnan(r)
-            cur = np.where(a, lw[:, s], cur)
-            at = np.where(a, s, at)
-            index[:, s], accepted[:, s] = at, a
+            a = (cur < key[:, s]) | (lw[:, s] >= cur)
+            np.copyto(cur, lw[:, s], where=a)
+            accepted[:, s] = a
+    index = np.maximum.accumulate(np.where(accepted, np.arange(steps), 0), axis=1)
     return index, accepted
 
 
