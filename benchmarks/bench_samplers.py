@@ -21,17 +21,22 @@ call per step) and, as the baseline of the per-point API, with the scalar densit
 (4 chains, 1000 warm-up + 5000 draws).
 
 Peer: emcee (the ``bench`` extra), affine-invariant ensemble sampler (stretch move),
-32 walkers started from N(0, I), ``vectorize=True`` with the same numpy density (its
-documented setting for a density that takes a batch), as many log-density evaluations
-as our vectorised runs, the first 10 % of the steps discarded; walkers are taken as
-chains for ArviZ. Its time is that of ``run_mcmc``.
+with as many walkers as our vectorised chains (256; emcee's ESS/s grows with the walker
+count, since each step is then fewer, larger density calls), started from N(0, I),
+``vectorize=True`` with the same numpy density (its documented setting for a density
+that takes a batch), as many log-density evaluations as our vectorised runs, the first
+10 % of the steps discarded; walkers are taken as chains for ArviZ. Its time is that of
+``run_mcmc``.
 
-Measured per sampler (median of ``--repeats``): minimum over parameters of ArviZ bulk
-ESS, wall time (for ours, of ``samplers.run``, warm-up and InferenceData included),
-ESS per second and per log-density evaluation, and the error of the posterior mean of x1
-in units of its MCSE (a check, not a timing). Single-threaded (``OMP_NUM_THREADS=1``
-and friends, set before numpy is imported unless already set); ``os.getloadavg()`` is
-recorded (the machine may be shared; compare ratios within a run).
+Measured per sampler in each of ``--repeats`` runs (3; the medians and the ranges over
+them are reported): minimum over parameters of ArviZ bulk ESS, wall time (for ours, of
+``samplers.run``, warm-up and InferenceData included), ESS per second and per
+log-density evaluation, and the error of the posterior mean of x1 in units of its MCSE
+(a check, not a timing); the ratios to emcee are paired by repeat (ours and emcee's
+``r``-th runs, taken a few seconds apart). Single-threaded (``OMP_NUM_THREADS=1`` and
+friends, set before numpy is imported unless already set) and pinned to one core
+(``os.sched_setaffinity``, ``--core``, default the last); ``os.getloadavg()``, ``uptime``
+and the commit are recorded (the machine may be shared; compare ratios within a run).
 
 Usage::
 
@@ -44,16 +49,20 @@ Writes ``benchmarks/results/bench_samplers.json``.
 from __future__ import annotations
 
 import os
+import sys
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+CORE = int(sys.argv[sys.argv.index("--core") + 1]) if "--core" in sys.argv else None
+CORE = max(os.sched_getaffinity(0)) if CORE is None else CORE
+os.sched_setaffinity(0, {CORE})  # before numpy starts any thread
 
 import argparse  # noqa: E402
 import datetime as _dt  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
+import subprocess  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -92,7 +101,7 @@ TARGETS = {"normal": normal, "banana": banana}
 EXACT_MEAN_X1 = {"normal": NORMAL_MEAN[1], "banana": 0.0}  # for the check only
 VECTOR = dict(chains=256, warmup=500, draws=2000)
 PER_CHAIN = dict(chains=4, warmup=1000, draws=5000)
-WALKERS = 32
+WALKERS = VECTOR["chains"]  # matched to our vectorised chains
 QUICK = dict(
     vector=dict(chains=32, warmup=200, draws=300), per_chain=dict(chains=4, warmup=200, draws=500)
 )
@@ -159,18 +168,18 @@ def bench_ours(target: str, kernel_name: str, layout: dict, vectorized: bool, re
     return out
 
 
-def bench_emcee(target: str, evals: int, repeats: int) -> dict:
+def bench_emcee(target: str, evals: int, repeats: int, walkers: int) -> dict:
     try:
         import emcee
     except ImportError as exc:
         return {"skipped": f"emcee not installed ({exc}); pip install -e '.[bench]'"}
-    steps = evals // WALKERS
+    steps = evals // walkers
     burn = steps // 10
     walls, rows = [], []
     for r in range(repeats):
         rng = np.random.default_rng(100 + r)
-        p0 = rng.standard_normal((WALKERS, 2))
-        sampler = emcee.EnsembleSampler(WALKERS, 2, TARGETS[target], vectorize=True)
+        p0 = rng.standard_normal((walkers, 2))
+        sampler = emcee.EnsembleSampler(walkers, 2, TARGETS[target], vectorize=True)
         sampler._random = np.random.mtrand.RandomState(100 + r)
         t0 = time.perf_counter()
         sampler.run_mcmc(p0, steps, progress=False)
@@ -179,8 +188,8 @@ def bench_emcee(target: str, evals: int, repeats: int) -> dict:
         rows.append(
             _summaries(chain, target) | {"acceptance": float(np.mean(sampler.acceptance_fraction))}
         )
-    agg = _aggregate(walls, rows, WALKERS * steps)
-    return agg | {"version": emcee.__version__, "walkers": WALKERS, "steps": steps, "burn": burn}
+    agg = _aggregate(walls, rows, walkers * steps)
+    return agg | {"version": emcee.__version__, "walkers": walkers, "steps": steps, "burn": burn}
 
 
 def _aggregate(walls: list[float], rows: list[dict], evals: int) -> dict:
@@ -193,6 +202,7 @@ def _aggregate(walls: list[float], rows: list[dict], evals: int) -> dict:
         "ess_bulk_min_median": ess,
         "ess_bulk_min_all": [r["ess_bulk_min"] for r in rows],
         "ess_per_s": ess / wall,
+        "ess_per_s_all": [r["ess_bulk_min"] / w for r, w in zip(rows, walls, strict=True)],
         "ess_per_1000_evals": 1000 * ess / evals,
         "acceptance_median": statistics.median(r["acceptance"] for r in rows),
         "x1_mean_error_mcse": [r["x1_mean_error_mcse"] for r in rows],
@@ -209,10 +219,25 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _commit() -> str:
+    """HEAD, with ``+dirty`` when the measured code differs from it."""
+    try:
+        git = ["git", "-C", str(ROOT)]
+        sha = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run([*git, "status", "--porcelain", "--", "samplers",
+                                "benchmarks/bench_samplers.py"],
+                               capture_output=True, text=True).stdout.strip()  # fmt: skip
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="small run, for a smoke test")
+    parser.add_argument("--core", type=int, default=CORE, help="the core to pin to")
     args = parser.parse_args()
     vector = QUICK["vector"] if args.quick else VECTOR
     per_chain = QUICK["per_chain"] if args.quick else PER_CHAIN
@@ -227,13 +252,15 @@ def main() -> None:
                 label = name if vectorized else f"{name} (per chain)"
                 rows.append({"target": target, "sampler": label} | row)
         evals = vector["chains"] * (1 + vector["warmup"] + vector["draws"])
-        rows.append(
-            {"target": target, "sampler": "emcee"} | bench_emcee(target, evals, args.repeats)
-        )
+        em = bench_emcee(target, evals, args.repeats, vector["chains"])
+        rows.append({"target": target, "sampler": "emcee"} | em)
         peer = rows[-1].get("ess_per_s")
         for r in rows[:-1]:
             if peer:
                 r["ratio_ess_per_s_to_emcee"] = r["ess_per_s"] / peer
+                r["ratio_ess_per_s_to_emcee_all"] = [
+                    a / b for a, b in zip(r["ess_per_s_all"], em["ess_per_s_all"], strict=True)
+                ]
                 r["ratio_ess_per_eval_to_emcee"] = (
                     r["ess_per_1000_evals"] / rows[-1]["ess_per_1000_evals"]
                 )
@@ -249,7 +276,7 @@ def main() -> None:
         "settings": {
             "vector": vector,
             "per_chain": per_chain,
-            "walkers": WALKERS,
+            "walkers": vector["chains"],
             "repeats": args.repeats,
         },
         "peer": {
@@ -265,7 +292,10 @@ def main() -> None:
             "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
             "loadavg_start": load_start,
             "loadavg_end": os.getloadavg(),
+            "pinned_cpu": CORE,
+            "uptime": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
         },
+        "commit": _commit(),
         "results": results,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
