@@ -8,8 +8,8 @@ The figure: seconds to 10,000 bulk ESS (ArviZ, the minimum over the parameters),
 wall time of a run sized to reach it (draws from a pilot run's ESS per draw), scaled by
 10,000 / ESS. Each sampler runs at several chain counts; the best one is the headline,
 and every sampler also has a row at 4 chains. The whole process is pinned to one core
-(``os.sched_setaffinity`` before numpy, PyTensor, numba or JAX start their threads:
-nutpie's chain threads and XLA's pool share that core) and BLAS is single-threaded.
+(``os.sched_setaffinity`` before PyTensor, numba or JAX start their threads: nutpie's
+chain threads and XLA's pool share that core) and BLAS is single-threaded.
 
 * ours, ``samplers.independence.sample``: Student-t (4 dof) proposal on the Laplace fit
   with 1.5 x its covariance; every proposal's log density in one batched call, then the
@@ -49,18 +49,6 @@ os.environ.setdefault(
     "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 )
 
-
-def _pin() -> int:
-    """Pin this process (and the threads it starts later) to one core; return it."""
-    core = max(os.sched_getaffinity(0))
-    if "--core" in sys.argv:
-        core = int(sys.argv[sys.argv.index("--core") + 1])
-    os.sched_setaffinity(0, {core})
-    return core
-
-
-CORE = _pin()
-
 import argparse  # noqa: E402
 import datetime as _dt  # noqa: E402
 import json  # noqa: E402
@@ -85,6 +73,7 @@ with warnings.catch_warnings():
     import arviz as az  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "bench_mcmc.json"
+CORE: int | None = None
 TARGET_ESS = 10_000
 CHAINS = {"ours": (1, 4, 64), "nutpie": (1, 4), "numpyro": (4, 64), "pymc": (4,)}
 TUNE = {"nutpie": 500, "numpyro": 500, "pymc": 1000}
@@ -423,11 +412,16 @@ def _commit() -> str:
 
 
 def main() -> None:
+    global CORE
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1, help="repetitions of the whole benchmark")
     ap.add_argument("--quick", action="store_true", help="small run, for a smoke test")
-    ap.add_argument("--core", type=int, default=CORE, help="the core to pin to (default: last)")
+    ap.add_argument("--core", type=int, default=None, help="the core to pin to (default: last)")
     args = ap.parse_args()
+    # one core for this process and every thread it starts from here on (nutpie's chain
+    # threads, XLA's and numba's pools); BLAS was made single-threaded above
+    CORE = max(os.sched_getaffinity(0)) if args.core is None else args.core
+    os.sched_setaffinity(0, {CORE})
     runs = []
     for k in range(args.runs):
         print(f"run {k + 1} of {args.runs} (pinned to core {CORE})", flush=True)

@@ -53,9 +53,6 @@ import sys
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-CORE = int(sys.argv[sys.argv.index("--core") + 1]) if "--core" in sys.argv else None
-CORE = max(os.sched_getaffinity(0)) if CORE is None else CORE
-os.sched_setaffinity(0, {CORE})  # before numpy starts any thread
 
 import argparse  # noqa: E402
 import datetime as _dt  # noqa: E402
@@ -237,8 +234,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="small run, for a smoke test")
-    parser.add_argument("--core", type=int, default=CORE, help="the core to pin to")
+    parser.add_argument("--core", type=int, default=None, help="the core to pin to")
     args = parser.parse_args()
+    core = max(os.sched_getaffinity(0)) if args.core is None else args.core
+    os.sched_setaffinity(0, {core})  # this process and the threads it starts from here on
     vector = QUICK["vector"] if args.quick else VECTOR
     per_chain = QUICK["per_chain"] if args.quick else PER_CHAIN
     load_start = os.getloadavg()
@@ -292,7 +291,7 @@ def main() -> None:
             "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
             "loadavg_start": load_start,
             "loadavg_end": os.getloadavg(),
-            "pinned_cpu": CORE,
+            "pinned_cpu": core,
             "uptime": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
         },
         "commit": _commit(),
