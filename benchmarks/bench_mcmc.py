@@ -11,8 +11,8 @@ and every sampler also has a row at 4 chains. The whole process is pinned to one
 (``os.sched_setaffinity`` before PyTensor, numba or JAX start their threads: nutpie's
 chain threads and XLA's pool share that core) and BLAS is single-threaded.
 
-* ours, ``samplers.independence.sample``: Student-t (4 dof) proposal on the Laplace fit
-  with 1.5 x its covariance; every proposal's log density in one batched call, then the
+* ours, ``samplers.independence.sample``: Student-t (8 dof) proposal on the Laplace fit
+  with 1.2 x its covariance (``PROPOSAL``); every proposal's log density in one batched call, then the
   accept / reject scan. Inside our clock: ``NormalPriorTLSPosterior.from_data`` on the
   raw data, ``laplace()``, the proposal and the sampler (nothing is cached before).
 * nutpie (``nutpie.compile_pymc_model`` of the PyMC model, numba backend;
@@ -75,6 +75,9 @@ with warnings.catch_warnings():
 OUT = ROOT / "benchmarks" / "results" / "bench_mcmc.json"
 CORE: int | None = None
 TARGET_ESS = 10_000
+#: ours: Student-t on the Laplace fit; 1.5 x and 4 dof give ESS / draw 0.77 (m = 1),
+#: 0.49 (m = 4), 1.2 x and 8 dof 0.86, 0.67 (64 chains x 400 draws, one seed)
+PROPOSAL = dict(scale=1.2, df=8.0)
 CHAINS = {"ours": (1, 4, 64), "nutpie": (1, 4), "numpyro": (4, 64), "pymc": (4,)}
 TUNE = {"nutpie": 500, "numpyro": 500, "pymc": 1000}
 QUICK = dict(target_ess=1000, chains={"ours": (4,), "nutpie": (4,), "numpyro": (4,), "pymc": (4,)})
@@ -121,7 +124,7 @@ def ours(p: dict, chains: int, draws: int, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     post = posterior(p)
     lap = post.laplace()
-    q = independence.proposal(lap.mean, 1.5 * lap.cov, df=4.0)
+    q = independence.proposal(lap.mean, PROPOSAL["scale"] * lap.cov, df=PROPOSAL["df"])
     res = independence.sample(post.log_kernel, q, chains=chains, draws=draws, warmup=20, rng=seed)
     wall = time.perf_counter() - t0
     s = _summaries(res.draws)
@@ -422,13 +425,14 @@ def main() -> None:
     # threads, XLA's and numba's pools); BLAS was made single-threaded above
     CORE = max(os.sched_getaffinity(0)) if args.core is None else args.core
     os.sched_setaffinity(0, {CORE})
+    commit = _commit()  # of the code about to run
     runs = []
     for k in range(args.runs):
         print(f"run {k + 1} of {args.runs} (pinned to core {CORE})", flush=True)
         runs.append(one_run(args.quick))
     meta = dict(
         date=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        commit=_commit(),
+        commit=commit,
         machine=f"{_cpu_model()}, {os.cpu_count()} cores (shared), pinned to core {CORE}",
         python=sys.version.split()[0],
         versions=_versions(),
@@ -439,7 +443,8 @@ def main() -> None:
         quick=args.quick,
     )
     settings = dict(target_ess=QUICK["target_ess"] if args.quick else TARGET_ESS,
-                    chains=QUICK["chains"] if args.quick else CHAINS, tune=TUNE)  # fmt: skip
+                    chains=QUICK["chains"] if args.quick else CHAINS, tune=TUNE,
+                    proposal=PROPOSAL)  # fmt: skip
     data = dict(meta=meta, settings=settings, runs=runs)
     data["summary"] = summarise(runs)
     out = OUT.with_name("bench_mcmc.quick.json") if args.quick else OUT  # a smoke test

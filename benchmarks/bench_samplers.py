@@ -216,6 +216,35 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _range(vals, fmt="{:.3g}") -> str:
+    lo, hi = fmt.format(min(vals)), fmt.format(max(vals))
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def table(d: dict) -> str:
+    """Markdown table of a results JSON (medians, and ranges over the repeats)."""
+    lines = [
+        "| target | sampler | chains / walkers | min bulk ESS (median) | wall s (range) | "
+        "ESS/s (range) | ESS per 1000 evals | acceptance | ESS/s ratio to emcee (range) | "
+        "x1 mean error / MCSE |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in d["results"]:
+        if "skipped" in r:
+            lines.append(f"| {r['target']} | {r['sampler']} | - | - | - | - | - | - | - | "
+                         f"{r['skipped']} |")  # fmt: skip
+            continue
+        ratio = r.get("ratio_ess_per_s_to_emcee_all")
+        errs = ", ".join(f"{z:+.1f}" for z in r["x1_mean_error_mcse"])
+        lines.append(
+            f"| {r['target']} | {r['sampler']} | {r.get('chains') or r.get('walkers')} | "
+            f"{r['ess_bulk_min_median']:.0f} | {_range(r['wall_s_all'])} | "
+            f"{_range(r['ess_per_s_all'], '{:.0f}')} | {r['ess_per_1000_evals']:.1f} | "
+            f"{r['acceptance_median']:.2f} | {'-' if not ratio else _range(ratio)} | {errs} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _commit() -> str:
     """HEAD, with ``+dirty`` when the measured code differs from it."""
     try:
@@ -240,6 +269,7 @@ def main() -> None:
     os.sched_setaffinity(0, {core})  # this process and the threads it starts from here on
     vector = QUICK["vector"] if args.quick else VECTOR
     per_chain = QUICK["per_chain"] if args.quick else PER_CHAIN
+    commit = _commit()  # of the code about to run
     load_start = os.getloadavg()
 
     results = []
@@ -294,7 +324,7 @@ def main() -> None:
             "pinned_cpu": core,
             "uptime": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
         },
-        "commit": _commit(),
+        "commit": commit,
         "results": results,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)

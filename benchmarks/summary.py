@@ -6,8 +6,8 @@ when and where it ran, and the command. Numbers come only from
 
 Usage::
 
-    python benchmarks/summary.py            # rewrite the block in benchmarks/README.md
-    python benchmarks/summary.py --print    # print it only
+    python benchmarks/summary.py            # rewrite every generated block (scripts/tables.py)
+    python benchmarks/summary.py --print    # print this table only
 """
 
 from __future__ import annotations
@@ -88,39 +88,27 @@ def _ratios(vals):
 
 
 def row_mcmc(d):
-    runs = d["runs"]
+    if "problems" not in d["runs"][0]:
+        raise KeyError("bench_mcmc.json predates the time-to-ESS format; rerun bench_mcmc")
+    tgt = d["settings"]["target_ess"]
     parts = []
     for m in (1, 4):
         sm = d["summary"].get(f"m{m}", {})
-        if "ratio_ess_per_s_to_nuts" not in sm:
-            parts.append(f"m={m}: NUTS not run")
+        if not sm.get("runs"):
+            parts.append(f"m={m}: no peer ran")
             continue
-        r = sm["ratio_ess_per_s_to_nuts"]
+        r0 = sm["runs"][0]
         parts.append(
-            f"m={m}: ESS/s vs NUTS, {d['settings']['vector']['chains']} vectorised chains: "
-            f"independence {_ratios(r['independence'])}x, RWM {_ratios(r['rwm'])}x "
-            f"(4 chains per point: {_ratios(r['independence_per_chain'])}x, "
-            f"{_ratios(r['rwm_per_chain'])}x)"
+            f"m={m}: time to {tgt} bulk ESS, set-up included, ours ({r0['best']['ours']['chains']} "
+            f"chains) vs the best peer ({r0['best_peer']}) {_ratios(sm['ratio_best'])}x faster; "
+            f"at 4 chains vs {r0['best_peer_at_4']} {_ratios(sm['ratio_at_4'])}x"
         )
-    inv = [
-        run["normal_prior_exact"]["ratio_ess_per_s_to_nuts"]
-        for run in runs
-        if "ratio_ess_per_s_to_nuts" in run.get("normal_prior_exact", {})
-    ]
-    if inv:
-        parts.append(f"m=1 exact inverse-CDF sampler draws/s vs NUTS ESS/s {_ratios(inv)}x "
-                     "(exact, not MCMC)")  # fmt: skip
-    exact = [
-        next(e for e in run["bingham"] if e["exact"])["ess_per_s"]
-        / next(e for e in run["bingham"] if not e["exact"])["ess_per_s"]
-        for run in runs
-    ]
-    parts.append(f"exact Bingham/MH ESS/s {_rng(exact)} (exact, not MCMC)")
-    loads = _rng([run["loadavg_start"][0] for run in runs], "{:.1f}")
+    loads = _rng([run["loadavg_start"][0] for run in d["runs"]], "{:.1f}")
+    v = d["meta"]["versions"]
     return (
         "bench_mcmc",
-        f"PyMC {d['meta'].get('pymc') or ''} NUTS",
-        f"{len(runs)} runs: " + "; ".join(parts),
+        f"nutpie {v.get('nutpie')}, numpyro {v.get('numpyro')}, PyMC {v.get('pymc')} NUTS",
+        f"{len(d['runs'])} run(s): " + "; ".join(parts),
         f"{d['meta']['date']}, {d['meta']['machine']}, load {loads}",
         d["meta"]["command"],
     )
@@ -132,17 +120,23 @@ def row_samplers(d):
     for tgt in sorted({r["target"] for r in res}):
         by = {r["sampler"]: r for r in res if r["target"] == tgt}
         if "ess_per_s" in by.get("emcee", {}):
+            rw, ind = by["rwm"], by["independence"]
+
+            def ratios(r):
+                return _rng(r.get("ratio_ess_per_s_to_emcee_all", [r["ratio_ess_per_s_to_emcee"]]))
+
             parts.append(
-                f"{tgt}: ESS/s RWM/emcee {by['rwm']['ratio_ess_per_s_to_emcee']:.1f}, "
-                f"independence/emcee {by['independence']['ratio_ess_per_s_to_emcee']:.1f}; "
-                f"ESS per evaluation {by['rwm']['ratio_ess_per_eval_to_emcee']:.1f}, "
-                f"{by['independence']['ratio_ess_per_eval_to_emcee']:.1f}"
+                f"{tgt}: ESS/s RWM/emcee {ratios(rw)}, independence/emcee {ratios(ind)}"
+                f"; ESS per evaluation {rw['ratio_ess_per_eval_to_emcee']:.3g}, "
+                f"{ind['ratio_ess_per_eval_to_emcee']:.3g}"
             )
     m = d["machine"]
+    walkers = d["settings"].get("walkers")
     return (
         "bench_samplers",
-        f"emcee {d['peer'].get('version') or ''} ({d['peer'].get('status', '')})",
-        "; ".join(parts) or "-",
+        f"emcee {d['peer'].get('version') or ''} ({walkers} walkers, "
+        f"{d['peer'].get('status', '')})",
+        f"{d['settings'].get('repeats', 1)} runs: " + ("; ".join(parts) or "-"),
         f"{d['date']}, {m.get('cpu')}, {m.get('cpus')} cores, load {m['loadavg_start'][0]:.1f}",
         d["command"],
     )
@@ -254,20 +248,28 @@ ROWS = [
 ]
 
 
+def _commit(d) -> str:
+    """The commit that measured a JSON, where it says so."""
+    meta = d.get("meta") if isinstance(d.get("meta"), dict) else {}
+    return d.get("commit") or meta.get("commit") or "not recorded"
+
+
 def render() -> str:
     out = [
-        "| benchmark | peer | headline (ours vs peer, same run) | when / machine | command |",
-        "|---|---|---|---|---|",
+        "| benchmark | peer | headline (ours vs peer, same run) | when / machine | commit | "
+        "command |",
+        "|---|---|---|---|---|---|",
     ]
     for name, fn in ROWS:
         d = _load(name)
         if d is None:
-            out.append(f"| {name} | - | not run | - | - |")
+            out.append(f"| {name} | - | not run | - | - | - |")
             continue
         try:
             cells = fn(d)
         except (KeyError, TypeError, ZeroDivisionError, IndexError) as exc:
             cells = (name, "-", f"JSON not understood ({exc!r})", "-", "-")
+        cells = (*cells[:4], _commit(d), *cells[4:])
         out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
     return "\n".join(out)
 
@@ -280,17 +282,14 @@ def main() -> None:
     if args.print:
         print(table)
         return
-    readme = HERE / "README.md"
-    text = readme.read_text()
-    block = f"{START}\n{table}\n{END}"
-    if START in text:
-        pre, rest = text.split(START, 1)
-        post = rest.split(END, 1)[1]
-        text = pre + block + post
-    else:
-        head, sep, tail = text.partition("\n## ")
-        text = head + "\n## Summary\n\n" + block + "\n" + sep + tail
-    readme.write_text(text)
+    # every generated block of the READMEs, this one included (scripts/tables.py)
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tables", HERE.parent / "scripts" / "tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    for name in tables.write():
+        print(f"rewrote {name}")
     print(table)
 
 
