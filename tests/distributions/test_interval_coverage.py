@@ -1,11 +1,25 @@
-"""Frequentist coverage of the default intervals where they are calibrated.
+"""Frequentist coverage of the 95% intervals where the posterior is calibrated.
 
 Data from the isotropic errors-in-variables model of ``approx.sbc.EIVModel`` at high
 signal-to-noise (tau^2 / sigma^2 = 10, N = 200), for which the B-TLS likelihood is exact
-and the posterior concentrates: the default 95% interval of each posterior covers the
-fixed true theta at the nominal rate within 5 binomial standard errors (false-failure
-rate about 6e-7 per check). The settings where they are not calibrated are measured by
-``benchmarks/bench_interval_coverage.py`` and quoted in the docstrings.
+and the posterior concentrates. 18,000 data sets per check: the binomial standard error
+of a 0.95 coverage is 0.0016, so a window of 5 SE (false-failure rate 6e-7 per check) is
++-0.0081 and a systematic miscalibration of one point (0.94 or 0.96) fails it with
+probability 0.88. The data sets are simulated in one vectorised call; each check costs
+the 18,000 posteriors (B-TLS 0.3 ms each, B-GTLS 0.8 ms, normal prior 5 ms here).
+
+* The exact posterior quantiles (``method="quadrature"``, B-TLS) cover at the nominal
+  rate: window centred on 0.95 (measured 0.9501; the normal-prior posterior's, 0.9486,
+  is left out of the suite: 18,000 quadratures cost two minutes).
+* The default interval (``"eiv"``, the errors-in-variables sandwich) is conservative
+  here by 1.1 points: it adds the uncertainty of the hidden true regressors, which this
+  model's inflated noise variance already carries. Measured with these seeds (18,000
+  data sets each): B-TLS and flat B-GTLS 0.9612 (the same intervals: B-GTLS with
+  ``Sigma = s^2 I`` is B-TLS), normal prior N(5, 100) 0.9612. The test states that
+  level (``CONSERVATIVE``) and centres its window on it, so that a change of the
+  default by a point either way is seen (and the docstrings quoting it are updated with
+  it). The settings where the intervals are not calibrated are measured by
+  ``benchmarks/bench_interval_coverage.py`` and quoted in the docstrings.
 """
 
 import numpy as np
@@ -15,32 +29,73 @@ from bingham_bayes import BGTLSPosterior, BTLSPosterior, Normal, NormalPriorTLSP
 from bingham_bayes.approx.sbc import EIVModel
 
 THETA = 1.8
+REPS = 18_000
+NOISE_VAR, SIGNAL_VAR, N_ROWS = 0.1, 1.0, 200
+#: the default (``"eiv"``) interval's measured coverage in this setting (module docstring)
+CONSERVATIVE = 0.961
+
+MAKERS = {
+    "btls": lambda D, s2: BTLSPosterior.from_data(D, s2),
+    "normal-prior": lambda D, s2: NormalPriorTLSPosterior.from_data(
+        D, s2, prior=Normal([5.0], [[100.0]])
+    ),
+    "bgtls-flat": lambda D, s2: BGTLSPosterior.from_data(D, s2 * np.eye(2)),
+}
 
 
-def _coverage(make, reps, seed):
-    model = EIVModel(noise_var=0.1, signal_var=1.0, n_rows=200)
+def _datasets(reps, seed):
+    """``reps`` data sets of ``EIVModel(noise_var, signal_var, n_rows)`` at ``THETA``.
+
+    Vectorised: the model's rows are N(0, (sigma^2 + tau^2) I - tau^2 v v'), v = t / |t|,
+    t = [theta; -1] (``approx.sbc``'s module docstring; checked against
+    ``EIVModel.simulate`` below).
+    """
+    t = np.array([THETA, -1.0])
+    v = t / np.linalg.norm(t)
+    cov = (NOISE_VAR + SIGNAL_VAR) * np.eye(2) - SIGNAL_VAR * np.outer(v, v)
+    z = np.random.default_rng(seed).standard_normal((reps, N_ROWS, 2))
+    return z @ np.linalg.cholesky(cov).T
+
+
+def _coverage(make, seed, method=None):
+    model = EIVModel(noise_var=NOISE_VAR, signal_var=SIGNAL_VAR, n_rows=N_ROWS)
     s2 = model.likelihood_noise_var
-    rng = np.random.default_rng(seed)
     hits = 0
-    for _ in range(reps):
-        lo, hi = make(model.simulate([THETA], rng=rng), s2).interval(0.95)
+    for D in _datasets(REPS, seed):
+        lo, hi = make(D, s2).interval(0.95, method=method)
         hits += bool(lo[0] <= THETA <= hi[0])
-    return hits / reps
+    return hits / REPS
+
+
+def test_vectorised_data_follow_the_model():
+    """The vectorised simulation has the rows' distribution of ``EIVModel.simulate``."""
+    model = EIVModel(noise_var=NOISE_VAR, signal_var=SIGNAL_VAR, n_rows=N_ROWS)
+    rng = np.random.default_rng(3)
+    ref = np.concatenate([model.simulate([THETA], rng=rng)[:N_ROWS] for _ in range(50)])
+    ours = _datasets(50, 4).reshape(-1, 2)
+    # second moments of the rows (10,000 rows each): within 5 SE of each other
+    for a, b in ((0, 0), (0, 1), (1, 1)):
+        pa, pb = ref[:, a] * ref[:, b], ours[:, a] * ours[:, b]
+        se = np.sqrt(pa.var() / pa.size + pb.var() / pb.size)
+        assert abs(pa.mean() - pb.mean()) < 5 * se, (a, b)
+    assert abs(ours.mean(0)).max() < 5 * ours.std(0).max() / np.sqrt(ours.shape[0])
+
+
+def _window(centre):
+    return 5 * np.sqrt(centre * (1 - centre) / REPS)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "make", "reps"),
-    [
-        ("btls", lambda D, s2: BTLSPosterior.from_data(D, s2), 1000),
-        (
-            "normal-prior",
-            lambda D, s2: NormalPriorTLSPosterior.from_data(D, s2, prior=Normal([5.0], [[100.0]])),
-            1000,
-        ),
-        ("bgtls-flat", lambda D, s2: BGTLSPosterior.from_data(D, s2 * np.eye(2)), 1000),
-    ],
-)
-def test_default_interval_covers_at_nominal_rate_when_calibrated(name, make, reps):
-    c = _coverage(make, reps, seed=77)
-    assert abs(c - 0.95) < 5 * np.sqrt(0.95 * 0.05 / reps), (name, c)
+def test_exact_interval_covers_at_nominal_rate():
+    c = _coverage(MAKERS["btls"], seed=77, method="quadrature")
+    assert abs(c - 0.95) < _window(0.95), f"exact B-TLS interval covers {c:.4f}, not 0.95"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(MAKERS))
+def test_default_interval_is_conservative_by_the_stated_amount(name):
+    c = _coverage(MAKERS[name], seed=78)
+    assert abs(c - CONSERVATIVE) < _window(CONSERVATIVE), (
+        f"{name}: default interval covers {c:.4f}; the module docstring states "
+        f"{CONSERVATIVE} (conservative by {CONSERVATIVE - 0.95:.3f})"
+    )
