@@ -13,8 +13,9 @@ chain threads and XLA's pool share that core) and BLAS is single-threaded.
 
 * ours, ``samplers.independence.sample``: Student-t (8 dof) proposal on the Laplace fit
   with 1.2 x its covariance (``PROPOSAL``); every proposal's log density in one batched
-  call, then the accept / reject scan. Inside our clock: ``NormalPriorTLSPosterior.from_data`` on the
-  raw data, ``laplace()``, the proposal and the sampler (nothing is cached before).
+  call, then the accept / reject scan. Inside our clock:
+  ``NormalPriorTLSPosterior.from_data`` on the raw data, ``laplace()``, the proposal and
+  the sampler (nothing is cached before).
 * nutpie (``nutpie.compile_pymc_model`` of the PyMC model, numba backend;
   ``nutpie.sample(cores=1)``, 500 tuning steps), compile time in its own column.
 * numpyro NUTS (float64, ``chain_method="vectorized"``, 500 warm-up steps) on the same
