@@ -284,9 +284,12 @@ def main() -> None:
         return
     # every generated block of the READMEs, this one included (scripts/tables.py)
     import importlib.util
+    import sys
 
-    spec = importlib.util.spec_from_file_location("tables", HERE.parent / "scripts" / "tables.py")
+    path = HERE.parent / "scripts" / "tables.py"
+    spec = importlib.util.spec_from_file_location("_readme_tables", path)
     tables = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tables  # (dataclasses look their module up)
     spec.loader.exec_module(tables)
     for name in tables.write():
         print(f"rewrote {name}")

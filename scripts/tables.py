@@ -107,8 +107,9 @@ def stamp(d: dict) -> str:
 def _module(path: str) -> ModuleType:
     """Import a script of the repository by its path (benchmarks are not a package)."""
     sys.path.insert(0, str(ROOT))
-    spec = importlib.util.spec_from_file_location(Path(path).stem, ROOT / path)
+    spec = importlib.util.spec_from_file_location(f"_readme_{Path(path).stem}", ROOT / path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # (dataclasses look their module up)
     spec.loader.exec_module(mod)
     return mod
 
