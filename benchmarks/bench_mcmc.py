@@ -21,8 +21,13 @@ chain threads and XLA's pool share that core) and BLAS is single-threaded.
 * numpyro NUTS (float64, ``chain_method="vectorized"``, 500 warm-up steps) on the same
   log density in ``jax.numpy``; its compile time is the first run minus an identical
   second run (the second is the one timed).
-* PyMC NUTS (``pm.sample``, ``cores=1``, 1000 tuning steps; the model's compile time is
-  the first call's).
+* PyMC NUTS (``pm.sample``, ``cores=1``, 1000 tuning steps); its compile column is the
+  wall time of a first 10 + 10-draw call (compile included; ``pm.sample`` rebuilds part
+  of its functions on every call, which stays inside its clock).
+
+numpyro's second run is hardly faster than its first in this set-up (so its compile
+column, first minus second, is small, and part of its compile may recur on each run);
+it is far from the best peer either way.
 
 The PyMC model: a ``pm.Flat`` parameter started at the Laplace mode (a start at 0 can
 leave a chain in the posterior's negligible second mode) and a ``pm.Potential``; the
@@ -230,11 +235,8 @@ def pymc_runner(p: dict, start: np.ndarray):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
-        sample(1, 10, 10)  # compiles the model's functions
-        first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        sample(1, 10, 10)
-        compile_s = first - (time.perf_counter() - t0)
+        sample(1, 10, 10)  # compiles the model's functions (an upper bound: 20 draws too)
+        compile_s = time.perf_counter() - t0
 
     def run(chains: int, draws: int) -> dict:
         with warnings.catch_warnings():
