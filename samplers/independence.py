@@ -540,6 +540,18 @@ class IndependenceSample:
         Log target density at ``draws``.
     accepted : numpy.ndarray of bool, shape (chains, draws)
         Whether each kept step accepted its proposal.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from samplers import independence
+    >>> q = independence.proposal(np.zeros(1), 2.0 * np.eye(1), df=5.0)
+    >>> res = independence.sample(lambda x: -0.5 * x[:, 0] ** 2, q, chains=2, draws=300, rng=0)
+    >>> res.draws.shape, res.logdensity.shape, res.accepted.shape
+    ((2, 300, 1), (2, 300), (2, 300))
+    >>> idata = res.to_inference_data("theta")
+    >>> idata.posterior["theta"].shape
+    (2, 300, 1)
     """
 
     draws: np.ndarray
