@@ -25,9 +25,11 @@ from .approx.structural import (
     structural_posterior,
 )
 from .approx.vb1d import VBConvergenceWarning
+from .distributions._fit_check import FitCheck, NoiseModelWarning
 from .distributions.bgtls import BGTLSPosterior, conjugate_prior
 from .distributions.bingham import Bingham, BinghamFitWarning
 from .distributions.btls import BTLSPosterior
+from .distributions.noise_scale import InverseGamma, UnknownScalePosterior
 from .distributions.normal import Normal, fuse
 from .distributions.normal_prior_tls import NormalPriorTLSPosterior
 from .simulate import simulate_eiv
@@ -58,6 +60,10 @@ __all__ = [
     "simulate_eiv",
     "BTLSPosterior",
     "NormalPriorTLSPosterior",
+    "FitCheck",
+    "NoiseModelWarning",
+    "InverseGamma",
+    "UnknownScalePosterior",
     "VBConvergenceWarning",
     "GroundTruth",
     "KLResult",

@@ -40,11 +40,19 @@ regressors): their exact credible intervals (``"quadrature"``, ``"sample"``,
 regressors are noisy. Where the EIV covariance does not exist the default warns
 (``EIVFallbackWarning``) and returns the exact quantiles, or, without a Normal prior,
 raises ``EIVUnavailableError`` (``_interface`` module notes).
+
+**Is the noise model right?** The three B-(G)TLS posteriors have ``fit_check()`` (a
+:class:`FitCheck`: the standardised residual statistic, its degrees of freedom,
+``res_var`` and a calibrated p-value; :mod:`._fit_check`), and their first ``map()`` or
+``interval()`` warns with :class:`NoiseModelWarning` when it fails. Noise known only up to
+a factor: ``from_data(..., noise_scale="unknown")`` (:mod:`.noise_scale`).
 """
 
+from ._fit_check import FitCheck, NoiseModelWarning
 from .bgtls import BGTLSPosterior
 from .bingham import Bingham, BinghamFitWarning
 from .btls import BTLSPosterior
+from .noise_scale import InverseGamma, UnknownScalePosterior
 from .normal import Normal, fuse
 from .normal_prior_tls import NormalPriorTLSPosterior
 
@@ -56,4 +64,8 @@ __all__ = [
     "BGTLSPosterior",
     "BTLSPosterior",
     "NormalPriorTLSPosterior",
+    "FitCheck",
+    "NoiseModelWarning",
+    "InverseGamma",
+    "UnknownScalePosterior",
 ]

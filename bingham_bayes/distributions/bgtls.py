@@ -47,7 +47,7 @@ from ..tls import (
     _gtls_eig,
     as_row_sigmas,
 )
-from . import _bgtls_input, _interface
+from . import _bgtls_input, _fit_check, _interface
 from ._bgtls_angular import AngularForm
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
@@ -256,6 +256,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         prior: Normal | ArrayLike | None = None,
         forgetting: float = 1.0,
         intercept: bool = False,
+        noise_scale: str = "known",
+        scale_prior: object = "jeffreys",
     ) -> BGTLSPosterior:
         r"""Posterior from a batch of data.
 
@@ -289,12 +291,22 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             column of ones is inserted before the output, ``[x, 1, y]``, with zero
             variance in every covariance. The intercept is the last parameter and
             :meth:`update` inserts the ones itself.
+        noise_scale : {"known", "unknown"}, optional
+            ``"unknown"``: the noise is ``c`` times the one given, ``c`` unknown and
+            integrated out (the classical errors-in-variables assumption); returns an
+            :class:`~bingham_bayes.distributions.noise_scale.UnknownScalePosterior`
+            (``scale_posterior()`` is the posterior of ``c``). Needs ``forgetting=1``.
+        scale_prior : "jeffreys" or InverseGamma, optional
+            Prior of ``c`` with ``noise_scale="unknown"``: Jeffreys' ``1/c`` (improper;
+            needs more rows than parameters) or a proper
+            :class:`~bingham_bayes.distributions.noise_scale.InverseGamma`.
 
         Returns
         -------
         BGTLSPosterior
             :math:`\Omega = \lambda^N\Phi_p - \tfrac12\sum_i \lambda^{N-1-i} d_i d_i^T`
-            (per-row covariances: the rows themselves, see ``_rows``).
+            (per-row covariances: the rows themselves, see ``_rows``); an
+            ``UnknownScalePosterior`` with ``noise_scale="unknown"``.
 
         Raises
         ------
@@ -326,6 +338,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        from . import noise_scale as _ns
+
+        _ns.check_option(noise_scale, scale_prior)
         D = _as_data(D, min_rows=0)
         N, n = D.shape
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
@@ -377,7 +392,10 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         else:
             Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
             out = cls(Omega, S, prior=normal, n_samples=N, effective_samples=neff, forgetting=lam)
+            out._phi = lam**N * Phi if np.any(Phi) else None
         out._intercept = bool(intercept)
+        if noise_scale == "unknown":
+            return _ns.UnknownScalePosterior(out, scale_prior=scale_prior)
         return out
 
     def update(
@@ -452,6 +470,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             out._Sigma = self._Sigma
             out._rows = None
             out._intercept = self._intercept
+            phi = getattr(self, "_phi", None)
+            out._phi = None if phi is None else decay * phi
             return out
         if Sigma_new is None:
             raise ValueError(
@@ -764,8 +784,60 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         NonUniqueSolutionWarning
             For a repeated smallest generalized eigenvalue or a Newton search that did
             not converge.
+        NoiseModelWarning
+            On the first call of :meth:`map` or :meth:`interval`, when :meth:`fit_check`
+            rejects the noise model (p-value below 1e-3 in either tail).
         """
+        _fit_check.warn_once(self)
         return self._map.copy()
+
+    def fit_check(
+        self,
+        *,
+        null: str = "auto",
+        size: int | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> _fit_check.FitCheck:
+        r"""Is the noise covariance consistent with the data? (scipy.odr's ``res_var``).
+
+        Parameters
+        ----------
+        null : {"auto", "chi2", "bootstrap"}, optional
+            Law of the statistic under the model: ``"chi2"``, :math:`\chi^2_{N-m}`
+            (exact for noise-free regressors, asymptotic otherwise); ``"bootstrap"``, a
+            scaled chi-square matched to a parametric bootstrap of the fitted model
+            (calibrated at small N and low reliability, where the law depends on the
+            reliability); ``"auto"`` (default): the bootstrap where the regressors are
+            noisy and ``N - m < 100``, else ``"chi2"``.
+        size : int, optional
+            Bootstrap replicates (default 400; with a common ``Sigma`` each costs
+            O((m+1)^3) whatever N, with per-row noise O(N) Newton steps, vectorised).
+        rng : numpy.random.Generator or int, optional
+            For the bootstrap; ``None`` is a fixed seed
+            (``bingham_bayes.distributions._fit_check.DEFAULT_SEED``), so the result is
+            deterministic.
+
+        Returns
+        -------
+        FitCheck
+            ``statistic`` :math:`\sum_i r_i^2/(t^T\Sigma_i t)` at the flat-prior MAP
+            (the GTLS estimate; a conjugate or Normal prior is left out: this checks the
+            data against the noise model), ``dof`` ``N - m``, ``res_var``, the two-sided
+            ``pvalue`` (and both tails) and the ``null`` used.
+
+        Raises
+        ------
+        ValueError
+            With forgetting weights, or no more rows than parameters.
+
+        Notes
+        -----
+        The first :meth:`map` or :meth:`interval` warns with
+        :class:`~bingham_bayes.NoiseModelWarning` when the p-value is below 1e-3.
+        Uniformity of the p-values and the rates of the warning are measured by
+        ``python benchmarks/bench_noise_model.py`` (``benchmarks/README.md``).
+        """
+        return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
     def laplace(self) -> Normal:
         r"""Laplace approximation :math:`\mathcal N(\hat\theta, P^{-1})` (Lemma 4, corrected).
@@ -1099,6 +1171,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         -----
         EIVFallbackWarning
             When the default falls back to the exact quantiles.
+        NoiseModelWarning
+            On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
+            the noise model (p-value below 1e-3 in either tail).
 
         Notes
         -----
@@ -1134,6 +1209,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
           as error bars at low reliability.
         * ``"exact"`` -- the exact posterior of least squares with known noise.
         """
+        _fit_check.warn_once(self)
         return _interface.dispatch_interval(
             self, confidence, method, prob=prob, kind=kind, size=size, rng=rng
         )

@@ -37,7 +37,7 @@ from .. import _linalg, _validate
 from .. import tls as _tls
 from ..approx.vb1d import VBConvergenceWarning
 from . import _btls_common as _c
-from . import _interface
+from . import _fit_check, _interface
 from ._marginals import Quadrature1D
 from .bingham import Bingham
 from .normal import Normal
@@ -116,6 +116,8 @@ class BTLSPosterior:
         *,
         prior: ArrayLike | Bingham | None = None,
         intercept: bool = False,
+        noise_scale: str = "known",
+        scale_prior: object = "jeffreys",
     ) -> BTLSPosterior:
         r"""Posterior from data ``D`` with a Bingham prior matrix ``Phi_p`` (eq. 5.18).
 
@@ -135,11 +137,20 @@ class BTLSPosterior:
             :math:`s^2 I` on every column, so an exact (noise-free) column of ones does
             not fit it. Use ``BGTLSPosterior.from_data(D, s2 * np.eye(m + 1),
             intercept=True)``.
+        noise_scale : {"known", "unknown"}, optional
+            ``"unknown"``: the noise variance is ``c * noise_var`` with ``c`` unknown and
+            integrated out; returns an
+            :class:`~bingham_bayes.distributions.noise_scale.UnknownScalePosterior`
+            (``scale_posterior()`` is the posterior of ``c``).
+        scale_prior : "jeffreys" or InverseGamma, optional
+            Prior of ``c`` with ``noise_scale="unknown"``: Jeffreys' ``1/c`` (improper;
+            needs more rows than parameters) or a proper
+            :class:`~bingham_bayes.distributions.noise_scale.InverseGamma`.
 
         Returns
         -------
         BTLSPosterior
-            The posterior.
+            The posterior (an ``UnknownScalePosterior`` with ``noise_scale="unknown"``).
 
         Raises
         ------
@@ -148,6 +159,9 @@ class BTLSPosterior:
             ``noise_var`` that is not a positive scalar, a ``prior`` of the wrong shape
             or not symmetric, or ``intercept=True``.
         """
+        from . import noise_scale as _ns
+
+        _ns.check_option(noise_scale, scale_prior)
         if intercept:
             _c.refuse_intercept("BTLSPosterior")
         s2 = _c.noise_var(noise_var)
@@ -156,7 +170,10 @@ class BTLSPosterior:
         if prior is not None:
             phi = _as_prior_matrix(prior, Om.shape)
             Om = Om + phi
-        return cls(Om, noise_var=s2, n_samples=N, prior=phi)
+        out = cls(Om, noise_var=s2, n_samples=N, prior=phi)
+        if noise_scale == "unknown":
+            return _ns.UnknownScalePosterior(out, scale_prior=scale_prior)
+        return out
 
     @staticmethod
     def conjugate_prior(D_prior: ArrayLike, noise_var: float) -> np.ndarray:
@@ -366,10 +383,56 @@ class BTLSPosterior:
         -----
         bingham_bayes.tls.NonUniqueSolutionWarning
             If the largest eigenvalue of ``Omega`` is repeated.
+        NoiseModelWarning
+            On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
+            the noise model (p-value below 1e-3 in either tail).
         """
+        _fit_check.warn_once(self)
         if jacobian:
             return self._theta_mode.copy()
         return self._tls_map(stacklevel=3)
+
+    def fit_check(
+        self,
+        *,
+        null: str = "auto",
+        size: int | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> _fit_check.FitCheck:
+        r"""Is the noise variance consistent with the data? (scipy.odr's ``res_var``).
+
+        Parameters
+        ----------
+        null : {"auto", "chi2", "bootstrap"}, optional
+            Law of the statistic under the model: ``"chi2"``, :math:`\chi^2_{N-m}`
+            (asymptotic); ``"bootstrap"``, a scaled chi-square matched to a parametric
+            bootstrap of the fitted model (calibrated at small N and low reliability);
+            ``"auto"`` (default): the bootstrap for ``N - m < 100``, else ``"chi2"``.
+        size : int, optional
+            Bootstrap replicates (default 400).
+        rng : numpy.random.Generator or int, optional
+            For the bootstrap; ``None`` is a fixed seed (deterministic result).
+
+        Returns
+        -------
+        FitCheck
+            ``statistic`` :math:`\sum_i r_i^2/(s^2 t^T t)` at the TLS estimate (the
+            flat-prior MAP; the prior is left out), ``dof`` ``N - m``, ``res_var``, the
+            two-sided ``pvalue`` (and both tails) and the ``null`` used.
+
+        Raises
+        ------
+        ValueError
+            With no more rows than parameters.
+
+        Notes
+        -----
+        The first :meth:`map` or :meth:`interval` warns with
+        :class:`~bingham_bayes.NoiseModelWarning` when the p-value is below 1e-3. After
+        ``update(..., forgetting < 1)`` the statistic is not chi-square: do not use it.
+        Measured by ``python benchmarks/bench_noise_model.py``.
+        """
+        return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
     def _tls_map(self, stacklevel: int = 4) -> np.ndarray:
         eig = np.linalg.eigvalsh(self._Omega)
@@ -595,6 +658,9 @@ class BTLSPosterior:
         -----
         EIVFallbackWarning
             When the default falls back to the exact quantiles.
+        NoiseModelWarning
+            On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
+            the noise model (p-value below 1e-3 in either tail).
 
         Notes
         -----
@@ -627,6 +693,7 @@ class BTLSPosterior:
           1/2), and 0.617 for isotropic rows at N = 20, where the mode of the
           Cauchy-tailed density is a poor centre.
         """
+        _fit_check.warn_once(self)
         return _interface.dispatch_interval(
             self, confidence, method, prob=prob, kind=kind, size=size, rng=rng
         )

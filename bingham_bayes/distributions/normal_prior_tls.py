@@ -27,7 +27,7 @@ from .. import _linalg, _validate
 from .. import tls as _tls
 from ..approx.vb1d import VBConvergenceWarning
 from . import _btls_common as _c
-from . import _interface
+from . import _fit_check, _interface
 from ._exact import ExactQuadrature
 from .normal import Normal
 
@@ -102,6 +102,8 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         *,
         prior: Normal | None = None,
         intercept: bool = False,
+        noise_scale: str = "known",
+        scale_prior: object = "jeffreys",
     ) -> NormalPriorTLSPosterior:
         """Posterior from data and a normal prior.
 
@@ -124,11 +126,20 @@ class NormalPriorTLSPosterior(ExactQuadrature):
             :math:`s^2 I` on every column, so an exact (noise-free) column of ones does
             not fit it. Use ``BGTLSPosterior.from_data(D, s2 * np.eye(m + 1),
             prior=Normal(...), intercept=True)``.
+        noise_scale : {"known", "unknown"}, optional
+            ``"unknown"``: the noise variance is ``c * noise_var`` with ``c`` unknown and
+            integrated out; returns an
+            :class:`~bingham_bayes.distributions.noise_scale.UnknownScalePosterior`
+            (``scale_posterior()`` is the posterior of ``c``).
+        scale_prior : "jeffreys" or InverseGamma, optional
+            Prior of ``c`` with ``noise_scale="unknown"``: Jeffreys' ``1/c`` (improper;
+            needs more rows than parameters) or a proper
+            :class:`~bingham_bayes.distributions.noise_scale.InverseGamma`.
 
         Returns
         -------
         NormalPriorTLSPosterior
-            The posterior.
+            The posterior (an ``UnknownScalePosterior`` with ``noise_scale="unknown"``).
 
         Raises
         ------
@@ -139,6 +150,9 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         TypeError
             If the prior is given twice or not at all, or ``prior`` is not a Normal.
         """
+        from . import noise_scale as _ns
+
+        _ns.check_option(noise_scale, scale_prior)
         if intercept:
             _c.refuse_intercept("NormalPriorTLSPosterior")
         if prior is not None:
@@ -159,7 +173,10 @@ class NormalPriorTLSPosterior(ExactQuadrature):
                 raise ValueError(msg) from None
         s2 = _c.noise_var(noise_var)
         Om, N = _c.data_matrix(D, s2, "NormalPriorTLSPosterior", min_rows=0)
-        return cls(Om, prior, noise_var=s2, n_samples=N)
+        out = cls(Om, prior, noise_var=s2, n_samples=N)
+        if noise_scale == "unknown":
+            return _ns.UnknownScalePosterior(out, scale_prior=scale_prior)
+        return out
 
     def update(self, D_new: ArrayLike, *, forgetting: float = 1.0) -> NormalPriorTLSPosterior:
         r"""Add rows: :math:`\Omega \leftarrow \lambda\Omega - D^T D/(2s^2)` (prior kept).
@@ -303,8 +320,57 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         -----
         Damping as thesis Tab. 6.1: :math:`\lambda \in [10^{-10}, 10^{10}]`,
         :math:`\lambda_0 = 10^{-10}`, :math:`\iota = 2`; analytic gradient and Hessian.
+
+        Warns
+        -----
+        NoiseModelWarning
+            On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
+            the noise model (p-value below 1e-3 in either tail).
         """
+        _fit_check.warn_once(self)
         return self._map.copy()
+
+    def fit_check(
+        self,
+        *,
+        null: str = "auto",
+        size: int | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> _fit_check.FitCheck:
+        r"""Is the noise variance consistent with the data? (scipy.odr's ``res_var``).
+
+        Parameters
+        ----------
+        null : {"auto", "chi2", "bootstrap"}, optional
+            Law of the statistic under the model: ``"chi2"``, :math:`\chi^2_{N-m}`
+            (asymptotic); ``"bootstrap"``, a scaled chi-square matched to a parametric
+            bootstrap of the fitted model (calibrated at small N and low reliability);
+            ``"auto"`` (default): the bootstrap for ``N - m < 100``, else ``"chi2"``.
+        size : int, optional
+            Bootstrap replicates (default 400).
+        rng : numpy.random.Generator or int, optional
+            For the bootstrap; ``None`` is a fixed seed (deterministic result).
+
+        Returns
+        -------
+        FitCheck
+            ``statistic`` :math:`\sum_i r_i^2/(s^2 t^T t)` at the TLS estimate (the
+            flat-prior MAP; the prior is left out), ``dof`` ``N - m``, ``res_var``, the
+            two-sided ``pvalue`` (and both tails) and the ``null`` used.
+
+        Raises
+        ------
+        ValueError
+            With no more rows than parameters.
+
+        Notes
+        -----
+        The first :meth:`map` or :meth:`interval` warns with
+        :class:`~bingham_bayes.NoiseModelWarning` when the p-value is below 1e-3. After
+        ``update(..., forgetting < 1)`` the statistic is not chi-square: do not use it.
+        Measured by ``python benchmarks/bench_noise_model.py``.
+        """
+        return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
     @functools.cached_property
     def _map(self) -> np.ndarray:
@@ -529,6 +595,9 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         -----
         EIVFallbackWarning
             When the default falls back to the exact quantiles.
+        NoiseModelWarning
+            On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
+            the noise model (p-value below 1e-3 in either tail).
 
         Notes
         -----
@@ -565,6 +634,7 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         None of these priors is deliberately wrong; a coverage under a misplaced prior
         is a property of that prior.
         """
+        _fit_check.warn_once(self)
         return _interface.dispatch_interval(
             self, confidence, method, prob=prob, kind=kind, size=size, rng=rng
         )

@@ -59,6 +59,7 @@ POSTERIOR = {
     "laplace": M,
     "from_data": C,
     "update": M,
+    "fit_check": M,
 }
 MEMBERS = {
     Bingham: {

@@ -1,0 +1,860 @@
+r"""Noise known up to a factor: the B-(G)TLS posteriors with the scale integrated out.
+
+The classical errors-in-variables assumption (and the thesis's ch. 7 situation, where
+the precision of the process noise is estimated from the data): the rows' noise is
+:math:`c\,\Sigma_i` with :math:`\Sigma_i` given and the factor :math:`c > 0` unknown.
+Build it with ``from_data(..., noise_scale="unknown")`` of ``BGTLSPosterior``,
+``BTLSPosterior`` or ``NormalPriorTLSPosterior``.
+
+Derivation
+----------
+The B-GTLS kernel is :math:`\exp(-Q(\theta)/2)` times the prior, with the standardised
+residual sum :math:`Q(\theta) = \sum_i r_i^2 / t^T\Sigma_i t`, :math:`r_i = d_i^T t`
+(thesis Corollary 1: :math:`t^T\Omega t / t^T\Sigma t = -Q/2` for
+:math:`\Omega = -\tfrac12 D^TD`). With :math:`\Sigma_i \to c\Sigma_i` the residuals are
+:math:`\mathcal N(0, c\,s_i)`, so the likelihood of the N residuals is
+:math:`c^{-N/2}\exp(-Q/(2c))`: the kernel with the hidden true rows integrated out under a
+flat prior (profiling them instead would give :math:`c^{-N(m+1)/2}`, whose maximiser
+:math:`Q/(N(m+1))` is the classical inconsistent functional-model estimate). With the
+prior :math:`p(c) \propto c^{-a_0-1} e^{-b_0/c}` -- inverse-gamma
+:math:`\mathrm{IG}(a_0, b_0)`, or Jeffreys' :math:`1/c` (:math:`a_0 = b_0 = 0`) --
+
+.. math::
+
+    p(\theta \mid D) \propto p_0(\theta)\int_0^\infty c^{-a_0 - N/2 - 1}
+        e^{-(b_0 + Q(\theta)/2)/c}\,dc
+    \propto p_0(\theta)\,\Big(b_0 + \tfrac12 Q(\theta)\Big)^{-(a_0 + N/2)},
+
+for Jeffreys :math:`Q(\theta)^{-N/2}`: a power of the quadratic-ratio form
+:math:`t^T D^TD t / t^T\Sigma t` (tested against quadrature over :math:`c` in
+``tests/distributions/test_noise_scale.py``). A conjugate / Bingham prior matrix in
+:math:`\Omega` and a Normal prior on :math:`\theta` are kept as given (they do not
+scale with :math:`c`). With a flat prior the maximiser is the minimiser of :math:`Q`:
+the GTLS / TLS estimate, unchanged (GTLS is scale-invariant); a Normal prior weighs
+:math:`-\tfrac{N}{2}\log Q` instead of :math:`-Q/2` and the MAP moves.
+
+Given :math:`\theta`, :math:`c \sim \mathrm{IG}(a_0 + N/2, b_0 + Q(\theta)/2)`. With
+:math:`\theta` integrated out by Laplace's method around :math:`\hat\theta` (each of the
+m parameters takes :math:`c^{1/2}` from the Gaussian integral),
+
+.. math:: c \mid D \;\approx\; \mathrm{IG}\big(a_0 + (N - m)/2,\; b_0 + Q(\hat\theta)/2\big),
+
+exact for noise-free regressors and a flat prior (the normal linear model) and the
+classical answer elsewhere: with Jeffreys' prior its equal-tailed interval is the
+chi-square interval :math:`[Q/\chi^2_{N-m,(1+p)/2},\, Q/\chi^2_{N-m,(1-p)/2}]`.
+:meth:`UnknownScalePosterior.scale_posterior` returns it as an
+:class:`InverseGamma`.
+
+The default interval of theta
+-----------------------------
+The EIV (sandwich) covariance of :mod:`bingham_bayes.approx.eiv` at the scale
+:math:`\hat c = 1/E[1/c \mid D]` (``Q / (N - m)`` for Jeffreys, scipy.odr's
+``res_var``): the curvature of the data term scales as :math:`1/c` and the EIV term
+:math:`K_i` does not depend on :math:`c`, so :math:`V = \hat c H^{-1} + \hat c^2 H^{-1}
+C H^{-1}` (H, C at the given :math:`\Sigma`), fused with a Normal prior as there; the
+quantiles are Student-t with :math:`2a_0 + N - m` degrees of freedom (the uncertainty of
+:math:`\hat c`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import numbers
+import warnings
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import optimize, special, stats
+
+from .. import _linalg, _validate
+from . import _fit_check, _interface
+from ._exact import ExactQuadrature
+from .normal import Normal
+
+__all__ = ["InverseGamma", "UnknownScalePosterior", "NOISE_SCALES"]
+
+#: Values of ``from_data``'s ``noise_scale``.
+NOISE_SCALES = ("known", "unknown")
+
+
+def _positive(x: Any, name: str) -> float:
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, np.floating)):
+        raise TypeError(f"`{name}` must be a positive real number; got {type(x).__name__} {x!r}")
+    v = float(x)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"`{name}` must be a positive finite number; got {x!r}")
+    return v
+
+
+class InverseGamma:
+    r"""Inverse-gamma distribution :math:`\mathrm{IG}(a, b)` of a positive scale.
+
+    Density :math:`p(c) = \frac{b^a}{\Gamma(a)} c^{-a-1} e^{-b/c}` on :math:`(0, \infty)`
+    w.r.t. Lebesgue measure (scipy's ``invgamma(a, scale=b)``). The prior of the noise
+    scale for ``scale_prior=`` and the posterior that
+    :meth:`UnknownScalePosterior.scale_posterior` returns.
+
+    Parameters
+    ----------
+    shape : float
+        :math:`a > 0`.
+    scale : float
+        :math:`b > 0`.
+
+    Raises
+    ------
+    TypeError
+        For a non-real parameter.
+    ValueError
+        For a parameter that is not positive and finite (:math:`a = b = 0` is the
+        improper Jeffreys prior: pass ``scale_prior="jeffreys"`` for it).
+
+    Examples
+    --------
+    >>> from bingham_bayes import InverseGamma
+    >>> c = InverseGamma(24.0, 24.0)
+    >>> lo, hi = c.interval(0.95)
+    >>> bool(lo < 1.0 < hi), round(c.mode, 4)
+    (True, 0.96)
+    """
+
+    space = "(0, inf) (the scale c), Lebesgue measure; normalised"
+
+    def __init__(self, shape: float, scale: float):
+        self._a = _positive(shape, "shape")
+        self._b = _positive(scale, "scale")
+        self._d = stats.invgamma(self._a, scale=self._b)
+
+    @property
+    def shape(self) -> float:
+        """Shape :math:`a`."""
+        return self._a
+
+    @property
+    def scale(self) -> float:
+        """Scale :math:`b`."""
+        return self._b
+
+    @property
+    def dim(self) -> int:
+        """Dimension of a point (1)."""
+        return 1
+
+    @property
+    def mean(self) -> float:
+        r""":math:`b/(a-1)`; ``inf`` for :math:`a \le 1` (no finite mean)."""
+        return self._b / (self._a - 1.0) if self._a > 1.0 else math.inf
+
+    @property
+    def mode(self) -> float:
+        """Mode of the density in ``c`` (Lebesgue): :math:`b/(a+1)`."""
+        return self._b / (self._a + 1.0)
+
+    @property
+    def median(self) -> float:
+        """Median (the regularised incomplete gamma inverted to round-off)."""
+        return float(self._d.ppf(0.5))
+
+    @property
+    def var(self) -> float:
+        r""":math:`b^2/((a-1)^2(a-2))`; ``inf`` for :math:`a \le 2`."""
+        a, b = self._a, self._b
+        return b * b / ((a - 1.0) ** 2 * (a - 2.0)) if a > 2.0 else math.inf
+
+    def __repr__(self) -> str:
+        return f"InverseGamma(shape={self._a:.6g}, scale={self._b:.6g})"
+
+    def logpdf(self, c: ArrayLike) -> np.ndarray | float:
+        r"""Normalised log density; ``-inf`` outside (0, inf).
+
+        Parameters
+        ----------
+        c : array_like
+            Points.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            :math:`a\log b - \log\Gamma(a) - (a+1)\log c - b/c`.
+        """
+        x = _validate.as_real_array(c, "c")
+        a, b = self._a, self._b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.where(
+                x > 0,
+                a * math.log(b) - special.gammaln(a) - (a + 1.0) * np.log(np.where(x > 0, x, 1.0))
+                - b / np.where(x > 0, x, 1.0),
+                -np.inf,
+            )
+        return out[()] if out.ndim == 0 else out
+
+    def pdf(self, c: ArrayLike) -> np.ndarray | float:
+        """Density; see :meth:`logpdf`.
+
+        Parameters
+        ----------
+        c : array_like
+            Points.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            ``exp(logpdf(c))``.
+        """
+        return np.exp(self.logpdf(c))
+
+    def cdf(self, c: ArrayLike) -> np.ndarray | float:
+        r"""Distribution function :math:`Q(a, b/c)` (regularised upper incomplete gamma).
+
+        Parameters
+        ----------
+        c : array_like
+            Points.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            :math:`P(C \le c)`.
+        """
+        return self._d.cdf(_validate.as_real_array(c, "c"))
+
+    def ppf(self, q: ArrayLike) -> np.ndarray | float:
+        """Quantile function.
+
+        Parameters
+        ----------
+        q : array_like
+            Probabilities in [0, 1].
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The quantiles.
+        """
+        return self._d.ppf(_validate.as_real_array(q, "q"))
+
+    def sample(
+        self, shape: int | tuple[int, ...] = (), *, rng: np.random.Generator | int | None = None
+    ) -> np.ndarray:
+        r"""Exact i.i.d. draws (:math:`b / G`, :math:`G \sim \mathrm{Gamma}(a, 1)`).
+
+        Parameters
+        ----------
+        shape : int or tuple of int, optional
+            Sample shape (the result has this shape).
+        rng : numpy.random.Generator or int, optional
+            Random generator or seed.
+
+        Returns
+        -------
+        numpy.ndarray
+            Draws of ``c``.
+        """
+        shape = _validate.as_shape(shape)
+        gen = _validate.as_rng(rng)
+        return self._b / gen.gamma(self._a, 1.0, size=shape)
+
+    def interval(
+        self, confidence: float = 0.95, *, kind: str = "equal-tailed"
+    ) -> tuple[float, float]:
+        """Interval of ``c`` holding ``confidence`` of the mass.
+
+        Parameters
+        ----------
+        confidence : float, optional
+            In (0, 1).
+        kind : {"equal-tailed", "hdi"}, optional
+            Central quantiles, or the highest-density interval (in ``c``, Lebesgue).
+
+        Returns
+        -------
+        lower, upper : float
+            Endpoints.
+
+        Raises
+        ------
+        ValueError
+            For ``confidence`` outside (0, 1) or an unknown ``kind``.
+        """
+        p = _interface.as_confidence(confidence, owner="InverseGamma.interval", stacklevel=3)
+        if kind not in _interface.KINDS:
+            raise ValueError(f"`kind` must be one of {_interface.KINDS}; got {kind!r}")
+        if kind == "equal-tailed":
+            lo, hi = self._d.ppf([(1.0 - p) / 2.0, (1.0 + p) / 2.0])
+            return float(lo), float(hi)
+
+        def width(u: float) -> float:
+            return float(self._d.ppf(u + p) - self._d.ppf(u))
+
+        res = optimize.minimize_scalar(
+            width, bounds=(0.0, 1.0 - p), method="bounded", options={"xatol": 1e-12}
+        )
+        u = float(res.x)
+        return float(self._d.ppf(u)), float(self._d.ppf(u + p))
+
+
+def _as_scale_prior(scale_prior: Any) -> tuple[float, float, str]:
+    if isinstance(scale_prior, str):
+        if scale_prior.lower() == "jeffreys":
+            return 0.0, 0.0, "jeffreys"
+        raise ValueError(
+            "`scale_prior` must be 'jeffreys' (p(c) proportional to 1/c, improper) or a "
+            f"proper InverseGamma(shape, scale); got {scale_prior!r}"
+        )
+    if isinstance(scale_prior, InverseGamma):
+        return scale_prior.shape, scale_prior.scale, repr(scale_prior)
+    raise TypeError(
+        "`scale_prior` must be 'jeffreys' or an InverseGamma(shape, scale); got "
+        f"{type(scale_prior).__name__}"
+    )
+
+
+def check_option(noise_scale: Any, scale_prior: Any) -> None:
+    """Validate ``noise_scale`` / ``scale_prior`` of ``from_data`` before any work."""
+    if not isinstance(noise_scale, str) or noise_scale not in NOISE_SCALES:
+        raise ValueError(f"`noise_scale` must be one of {NOISE_SCALES}; got {noise_scale!r}")
+    if noise_scale == "known":
+        if not (isinstance(scale_prior, str) and scale_prior == "jeffreys"):
+            raise ValueError(
+                "`scale_prior` applies only with noise_scale='unknown' (the noise is taken as "
+                "given otherwise)"
+            )
+        return
+    _as_scale_prior(scale_prior)
+
+
+class UnknownScalePosterior(ExactQuadrature):
+    r"""A B-(G)TLS posterior with the noise known up to a factor, the factor integrated out.
+
+    Built by ``BGTLSPosterior.from_data(..., noise_scale="unknown")`` (and the same option
+    of ``BTLSPosterior`` / ``NormalPriorTLSPosterior``); the given noise covariance is
+    :math:`\Sigma`, the model's is :math:`c\Sigma` with :math:`c` unknown (module
+    docstring for the derivation).
+
+    Parameters
+    ----------
+    base : BGTLSPosterior, BTLSPosterior or NormalPriorTLSPosterior
+        The posterior at the given noise (:math:`c = 1`), without forgetting weights.
+    scale_prior : "jeffreys" or InverseGamma, optional
+        Prior of :math:`c`: Jeffreys' :math:`1/c` (default; improper, needs N > m) or a
+        proper inverse-gamma.
+
+    Attributes
+    ----------
+    space : str
+        Where :meth:`log_kernel` lives.
+
+    Raises
+    ------
+    ValueError
+        For rows with forgetting weights, an exact fit (:math:`Q = 0`), or too few rows
+        for a proper posterior of :math:`c` (N <= m with Jeffreys' prior, the message
+        naming ``scale_prior``).
+
+    Notes
+    -----
+    **What the members mean under the option.** :meth:`log_kernel` is the marginal
+    :math:`p_0(\theta)(b_0 + Q(\theta)/2)^{-(a_0+N/2)}` in :math:`\theta` (Lebesgue,
+    unnormalised; improper like the base posterior without a Normal prior).
+    :meth:`map` is its maximiser (the GTLS / TLS estimate for a flat prior).
+    :meth:`scale_posterior` is the posterior of :math:`c`. There is no ``direction``
+    property: with :math:`c` integrated out the direction is not Bingham distributed;
+    :meth:`conditional` gives the known-scale posterior at a fixed :math:`c` (default
+    :math:`\hat c`), whose ``direction`` and ``sample`` are those given :math:`c`.
+    :meth:`sample` draws :math:`\theta` from the marginal (c integrated out), exactly,
+    where that is proper and m = 1 (a Normal prior: inverse CDF by quadrature).
+
+    Examples
+    --------
+    Error bars too small by a factor 3 (variances by 9): the fit check flags them, the
+    unknown-scale option recovers the factor and calibrated intervals.
+
+    >>> import numpy as np
+    >>> from bingham_bayes import BGTLSPosterior, simulate_eiv
+    >>> Sigma = np.diag([0.09, 0.09])
+    >>> D = simulate_eiv([0.8, 1.0], 100, Sigma=Sigma, intercept=True, rng=3)
+    >>> given = Sigma / 9
+    >>> BGTLSPosterior.from_data(D, given, intercept=True).fit_check().pvalue < 1e-3
+    True
+    >>> post = BGTLSPosterior.from_data(D, given, intercept=True, noise_scale="unknown")
+    >>> lo, hi = post.scale_posterior().interval(0.95)
+    >>> bool(lo < 9.0 < hi)
+    True
+    """
+
+    space = "R^m (theta), Lebesgue measure; unnormalised, improper unless `is_proper`"
+
+    def __init__(self, base: Any, *, scale_prior: Any = "jeffreys"):
+        a0, b0, label = _as_scale_prior(scale_prior)
+        d = _fit_check._ingredients(base)
+        if isinstance(d, str):
+            raise ValueError(f"noise_scale='unknown' does not apply here: {d}")
+        N, m = d.n, d.m
+        shape = a0 + 0.5 * (N - m)
+        if label == "jeffreys" and N <= m:
+            raise ValueError(
+                f"noise_scale='unknown' with scale_prior='jeffreys' (improper) needs more rows "
+                f"than parameters for a proper posterior of the scale: `D` has {N} row(s) for "
+                f"{m} parameter(s); add rows or pass a proper scale_prior=InverseGamma(shape, "
+                "scale)"
+            )
+        if shape <= 0:
+            raise ValueError(
+                f"too few rows for a proper posterior of the noise scale: shape a0 + (N - m)/2 "
+                f"= {shape:.3g} <= 0 with {N} row(s), {m} parameter(s); add rows or give "
+                "`scale_prior` a larger shape"
+            )
+        self._base = base
+        self._d = d
+        self._a0, self._b0, self._label = a0, b0, label
+        self._m = m
+        self._N = N
+        self._prior = getattr(base, "prior", None)
+        if not isinstance(self._prior, Normal):
+            self._prior = None
+        q, th = _fit_check._minimum(d)
+        if not q > 0 and b0 == 0:
+            raise ValueError(
+                "the data fit the model exactly (Q = 0): the noise scale has no proper "
+                "posterior under scale_prior='jeffreys'; pass a proper InverseGamma"
+            )
+        self._qmin, self._theta_flat = q, th
+
+    # ------------------------------------------------------------------ state
+    @property
+    def dim(self) -> int:
+        """Number of parameters ``m``."""
+        return self._m
+
+    @property
+    def base(self) -> Any:
+        """The posterior at the given noise (``c = 1``)."""
+        return self._base
+
+    @property
+    def scale_prior(self) -> InverseGamma | str:
+        """``"jeffreys"`` or the ``InverseGamma`` prior of ``c``."""
+        return "jeffreys" if self._label == "jeffreys" else InverseGamma(self._a0, self._b0)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of data rows."""
+        return self._N
+
+    @property
+    def prior(self) -> Any:
+        """The base posterior's prior on theta."""
+        return getattr(self._base, "prior", None)
+
+    @property
+    def is_proper(self) -> bool:
+        """Whether :meth:`log_kernel` is integrable in theta (as the base posterior)."""
+        return bool(self._base.is_proper)
+
+    @property
+    def has_intercept(self) -> bool:
+        """Whether the last parameter is an intercept."""
+        return bool(getattr(self._base, "_intercept", False))
+
+    def __repr__(self) -> str:
+        return (
+            f"UnknownScalePosterior({type(self._base).__name__}, m={self._m}, "
+            f"n_samples={self._N}, scale_prior={self._label})"
+        )
+
+    # ------------------------------------------------------------------ kernel
+    def _q_derivs(self, th: np.ndarray, order: int):
+        d = self._d
+        if d.kind == "gram":
+            return _linalg.ratio_derivatives(th, d.M, d.Sigma, order=order)
+        if order == 0:
+            return (-2.0 * np.asarray(_fit_check._linalg_rows_value(th, d.D, d.S)),)
+        f, g, h = _linalg.rows_ratio_derivatives(th, d.D, d.S, np.ones(d.n))
+        return -2.0 * f, -2.0 * g, -2.0 * h
+
+    def _base_derivs(self, th: np.ndarray, order: int, *, jacobian: bool = True):
+        from . import _btls_common as _c
+        from .bgtls import BGTLSPosterior
+        from .btls import BTLSPosterior
+
+        b = self._base
+        if isinstance(b, BGTLSPosterior):
+            return b._derivs(th, order)
+        f = _c.rayleigh(th, b._Omega, order)
+        if isinstance(b, BTLSPosterior):
+            if jacobian:
+                f = tuple(x + y for x, y in zip(f, _c.jacobian_terms(th, order), strict=True))
+            return f
+        p = b.prior
+        extra = [p.logpdf(th)]
+        if order >= 1:
+            extra.append(p.grad_logpdf(th))
+        if order >= 2:
+            extra.append(np.broadcast_to(-p.precision, th.shape + (self._m,)))
+        return tuple(x + y for x, y in zip(f, extra, strict=True))
+
+    def _kernel_derivs(self, th: np.ndarray, order: int, *, jacobian: bool = True):
+        a = self._a0 + 0.5 * self._N
+        base = self._base_derivs(th, order, jacobian=jacobian)
+        q = self._q_derivs(th, order)
+        u = self._b0 + 0.5 * q[0]
+        out = [base[0] + 0.5 * q[0] - a * np.log(u)]
+        if order >= 1:
+            out.append(base[1] + 0.5 * q[1] - a * (0.5 * q[1]) / u[..., None])
+        if order >= 2:
+            gq = 0.5 * q[1]
+            out.append(
+                base[2]
+                + 0.5 * q[2]
+                - a * (0.5 * q[2] / u[..., None, None])
+                + a * gq[..., :, None] * gq[..., None, :] / (u**2)[..., None, None]
+            )
+        return tuple(out)
+
+    def _as_theta(self, theta: ArrayLike) -> np.ndarray:
+        th = _validate.as_finite_array(theta, "theta")
+        if self._m == 1 and (th.ndim == 0 or th.shape[-1] != 1):
+            th = th[..., None]
+        if th.ndim == 0 or th.shape[-1] != self._m:
+            raise ValueError(f"`theta` must have shape (..., {self._m}); got {th.shape}")
+        return th
+
+    def log_kernel(self, theta: ArrayLike) -> np.ndarray | float:
+        r"""Unnormalised log marginal posterior of :math:`\theta` (c integrated out).
+
+        Parameters
+        ----------
+        theta : array_like, shape (..., m)
+            Parameter vectors.
+
+        Returns
+        -------
+        float or numpy.ndarray, shape (...)
+            :math:`R(\theta) - (a_0 + N/2)\log(b_0 + Q(\theta)/2)`, with :math:`R` the
+            base kernel without its data term (prior matrices, a Normal prior, the
+            Jacobian of ``BTLSPosterior``'s density); Lebesgue measure on
+            :math:`\mathbb R^m`.
+        """
+        (f,) = self._kernel_derivs(self._as_theta(theta), 0)
+        f = np.asarray(f)
+        return f[()] if f.ndim == 0 else f
+
+    def residual_statistic(self, theta: ArrayLike) -> np.ndarray | float:
+        r""":math:`Q(\theta) = \sum_i r_i^2 / t^T\Sigma_i t` at the given :math:`\Sigma`.
+
+        Parameters
+        ----------
+        theta : array_like, shape (..., m)
+            Parameter vectors.
+
+        Returns
+        -------
+        float or numpy.ndarray, shape (...)
+            The statistic.
+        """
+        (q,) = self._q_derivs(self._as_theta(theta), 0)
+        q = np.asarray(q)
+        return q[()] if q.ndim == 0 else q
+
+    # ------------------------------------------------------------------ estimates
+    @functools.cached_property
+    def _map(self) -> np.ndarray:
+        from .btls import BTLSPosterior
+
+        flat = self._prior is None and not np.any(self._extra_matrix())
+        if flat:
+            return np.asarray(self._theta_flat, dtype=float)
+        jac = not isinstance(self._base, BTLSPosterior)
+
+        def fun(x):
+            v, g, h = self._kernel_derivs(x, 2, jacobian=jac)
+            return float(v), np.asarray(g), np.asarray(h)
+
+        starts = [self._theta_flat] + ([] if self._prior is None else [self._prior.mean])
+        best = max(
+            (_linalg.damped_newton(fun, np.asarray(s, dtype=float)) for s in starts),
+            key=lambda r: r.value,
+        )
+        return best.x
+
+    def _extra_matrix(self) -> np.ndarray:
+        """Return the prior matrix inside the base ``Omega`` (conjugate or Bingham), or 0."""
+        from .btls import BTLSPosterior
+
+        b = self._base
+        if isinstance(b, BTLSPosterior):
+            return 0.0 if b._prior is None else b._prior
+        phi = getattr(b, "_phi", None)
+        return 0.0 if phi is None else phi
+
+    def map(self) -> np.ndarray:
+        r"""Maximiser of :meth:`log_kernel` (for ``BTLSPosterior`` without the Jacobian).
+
+        Returns
+        -------
+        numpy.ndarray, shape (m,)
+            With a flat prior the GTLS / TLS estimate of the base posterior (unchanged:
+            it minimises :math:`Q`); otherwise damped Newton from it and from the prior
+            mean. For ``BTLSPosterior`` the mode of the direction's density mapped to
+            theta, as its ``map()``.
+        """
+        return self._map.copy()
+
+    def laplace(self) -> Normal:
+        """Laplace approximation of :meth:`log_kernel` at :meth:`map`.
+
+        Returns
+        -------
+        Normal
+            Precision ``-hess log_kernel(map())``.
+        """
+        th = self._map
+        h = np.asarray(self._kernel_derivs(th, 2)[2])
+        return Normal.from_precision(th, -h)
+
+    @functools.cached_property
+    def _scale_post(self) -> InverseGamma:
+        q = float(self.residual_statistic(self._map))
+        return InverseGamma(self._a0 + 0.5 * (self._N - self._m), self._b0 + 0.5 * q)
+
+    def scale_posterior(self) -> InverseGamma:
+        r"""Posterior of the noise factor :math:`c` (the model's noise is :math:`c\Sigma`).
+
+        Returns
+        -------
+        InverseGamma
+            :math:`\mathrm{IG}(a_0 + (N-m)/2, b_0 + Q(\hat\theta)/2)` at :meth:`map`:
+            theta integrated out by Laplace's method (exact for noise-free regressors and
+            a flat prior; module docstring). With Jeffreys' prior its equal-tailed
+            interval is the chi-square interval of ``res_var``.
+
+        Notes
+        -----
+        Coverage of the 95 % interval of c (``python benchmarks/bench_noise_model.py``,
+        one regressor and an intercept, flat prior, 400 data sets per cell, the given
+        Sigma 1/4, 1 and 4 times the true one -- the same numbers, the method is
+        scale-invariant): see ``benchmarks/README.md`` (noise model); calibrated where
+        the chi-square law of the fit check holds (N - m >= 50 at reliability >= 0.5).
+        """
+        return self._scale_post
+
+    def conditional(self, scale: float | None = None) -> Any:
+        r"""Return the known-scale posterior at a fixed factor :math:`c` (noise :math:`c\Sigma`).
+
+        Parameters
+        ----------
+        scale : float, optional
+            :math:`c > 0`; default :math:`\hat c = 1/E[1/c \mid D]` (``res_var`` for
+            Jeffreys' prior).
+
+        Returns
+        -------
+        BGTLSPosterior, BTLSPosterior or NormalPriorTLSPosterior
+            Of the base's class; its ``direction`` and ``sample`` are those given
+            :math:`c`. Prior matrices are kept as given.
+        """
+        from .bgtls import BGTLSPosterior
+        from .btls import BTLSPosterior
+        from .normal_prior_tls import NormalPriorTLSPosterior
+
+        c = self._c_hat if scale is None else _positive(scale, "scale")
+        b = self._base
+        if isinstance(b, BGTLSPosterior):
+            if b.heteroscedastic:
+                D, S, w = b._rows
+                out = BGTLSPosterior._from_rows(
+                    D, c * S, w, prior=b.prior, n=b.n_samples, neff=b.effective_samples,
+                    forgetting=b.forgetting,
+                )
+            else:
+                phi = self._extra_matrix()
+                Om = -0.5 * self._d.M + c * phi
+                out = BGTLSPosterior(
+                    Om, c * b._Sigma, prior=b.prior, n_samples=b.n_samples,
+                    forgetting=b.forgetting,
+                )
+                out._phi = None if getattr(b, "_phi", None) is None else c * phi
+            out._intercept = b._intercept
+            return out
+        if isinstance(b, BTLSPosterior):
+            phi = self._extra_matrix()
+            Om = (b._Omega - phi) / c + phi
+            return BTLSPosterior(Om, noise_var=c * b.noise_var, n_samples=b.n_samples,
+                                 prior=b._prior)
+        return NormalPriorTLSPosterior(
+            b._Omega / c, b.prior, noise_var=c * b.noise_var, n_samples=b._n
+        )
+
+    @property
+    def _c_hat(self) -> float:
+        sp = self._scale_post
+        return sp.scale / sp.shape
+
+    # ------------------------------------------------------------------ sampling
+    def sample(
+        self, shape: int | tuple[int, ...] = (), *, rng: np.random.Generator | int | None = None
+    ) -> np.ndarray:
+        r"""Exact draws of :math:`\theta` from the marginal (c integrated out), where proper.
+
+        Parameters
+        ----------
+        shape : int or tuple of int, optional
+            Sample shape; the result has shape ``shape + (m,)``.
+        rng : numpy.random.Generator or int, optional
+            Random generator or seed.
+
+        Returns
+        -------
+        numpy.ndarray, shape ``shape + (m,)``
+            Inverse-CDF draws on the exact quadrature of :meth:`log_kernel` (m = 1 with
+            a Normal prior on theta).
+
+        Raises
+        ------
+        NotImplementedError
+            Elsewhere: sample ``conditional(c)`` (given c), or run MCMC on
+            :meth:`log_kernel` (``samplers.run``).
+        """
+        shape = _validate.as_shape(shape)
+        reason = self._sample_reason()
+        if reason:
+            raise NotImplementedError(
+                f"no exact sampler of the unknown-scale marginal here ({reason}): use "
+                "conditional(c).sample(...) for draws given c, or samplers.run on log_kernel"
+            )
+        gen = _validate.as_rng(rng)
+        return self._exact1d.sample(math.prod(shape), gen).reshape(shape + (1,))
+
+    def _sample_reason(self) -> str:
+        if self._prior is None:
+            return "no Normal prior on theta"
+        if self._m != 1:
+            return f"m = {self._m} > 1"
+        return ""
+
+    # ------------------------------------------------------------------ intervals
+    def _eiv_normal_scaled(self) -> tuple[np.ndarray, np.ndarray]:
+        from ..approx.eiv import eiv_terms  # lazy: approx imports distributions
+
+        th = self._map
+        terms = eiv_terms(self._base, th)
+        c = self._c_hat
+        q = self._q_derivs(th, 2)
+        H_data = 0.5 * np.asarray(q[2])
+        H = (terms["H"] - H_data) + H_data / c
+        C = terms["C"]
+        ev = np.linalg.eigvalsh(H)
+        if not ev[0] > 1e-12 * max(abs(ev[-1]), np.finfo(float).tiny):
+            raise _interface.EIVUnavailableError(
+                f"the likelihood curvature at the MAP is not positive definite (smallest "
+                f"eigenvalue {ev[0]:.3g}): no EIV (sandwich) covariance exists"
+            )
+        B = H + C
+        prior = self._prior
+        if prior is None:
+            Hi = _linalg.cholesky_inverse(H)
+            V = Hi + Hi @ C @ Hi
+            return th, 0.5 * (V + V.T)
+        P, mu = prior.precision, prior.mean
+        BiH = np.linalg.solve(B, H)
+        Qm = H @ BiH
+        Qm = 0.5 * (Qm + Qm.T) + P
+        g = P @ (th - mu)
+        step = np.linalg.solve(Qm, BiH.T @ g - g)
+        cov = _linalg.cholesky_inverse(Qm)
+        return th + step, 0.5 * (cov + cov.T)
+
+    def _interval_eiv(self, confidence, *, kind, size, rng):
+        mean, cov = self._eiv_normal_scaled()
+        nu = 2.0 * self._scale_post.shape
+        z = float(stats.t.ppf(0.5 * (1.0 + confidence), nu))
+        sd = np.sqrt(np.diag(cov))
+        return mean - z * sd, mean + z * sd
+
+    def _interval_laplace_us(self, confidence, *, kind, size, rng):
+        return self.laplace().interval(confidence)
+
+    _INTERVALS = {
+        "eiv": _interval_eiv,
+        "laplace": _interval_laplace_us,
+        "quadrature": ExactQuadrature._interval_quadrature,
+        "sample": ExactQuadrature._interval_sample,
+    }
+
+    def _default_interval_method(self) -> str:
+        return "eiv"
+
+    def _interval_fallback(self) -> str | None:
+        return None
+
+    def _interval_reason(self, method: str) -> str:
+        if method in ("eiv", "laplace"):
+            return ""
+        if self._prior is None:
+            return "the marginal is integrated exactly only with a Normal prior on theta"
+        if method == "quadrature" and self._m > 2:
+            return f"the exact quadrature is implemented for m <= 2 (m = {self._m})"
+        if method == "sample":
+            return self._sample_reason()
+        return ""
+
+    @property
+    def interval_methods(self) -> tuple[str, ...]:
+        """Names accepted by :meth:`interval`'s ``method``."""
+        return _interface.available_interval_methods(self)
+
+    def interval(
+        self,
+        confidence: float = 0.95,
+        *,
+        method: str | None = None,
+        kind: str = "equal-tailed",
+        size: int | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r"""Marginal interval of each parameter with the noise factor integrated out.
+
+        Parameters
+        ----------
+        confidence : float, optional
+            Probability content in (0, 1); default 0.95.
+        method : {None, "eiv", "laplace", "quadrature", "sample"}, optional
+            ``"eiv"`` (the default): Student-t quantiles, :math:`2a_0 + N - m` degrees of
+            freedom, of the EIV (sandwich) normal at the estimated scale :math:`\hat c`
+            (module docstring). ``"laplace"``: normal quantiles of :meth:`laplace`.
+            ``"quadrature"`` (Normal prior, m <= 2) / ``"sample"`` (Normal prior,
+            m = 1): exact quantiles of :meth:`log_kernel`, which, like the base kernel,
+            is too narrow where the regressors' reliability is low.
+        kind : {"equal-tailed", "hdi"}, optional
+            For the exact methods.
+        size : int, optional
+            Draws for ``"sample"``.
+        rng : numpy.random.Generator or int, optional
+            For ``"sample"``.
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray, shape (m,)
+            Endpoints.
+
+        Raises
+        ------
+        ValueError
+            For a bad ``confidence``, ``method`` or ``kind``.
+        EIVUnavailableError
+            Where the EIV covariance does not exist.
+
+        Notes
+        -----
+        Coverage of the default 95 % interval (``python benchmarks/bench_noise_model.py``;
+        one regressor and an intercept, flat prior, 400 data sets per cell, the given
+        Sigma 1/4, 1 and 4 times the true one): see ``benchmarks/README.md`` (noise model).
+        The method is scale-invariant, so the three factors give the same intervals.
+        """
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", _fit_check.NoiseModelWarning)
+            return _interface.dispatch_interval(
+                self, confidence, method, kind=kind, size=size, rng=rng
+            )
