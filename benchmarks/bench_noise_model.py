@@ -296,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         ap.error(f"--parts: unknown part(s) {sorted(bad)}")
     load0 = os.getloadavg()
+    commit = _commit()  # of the code that runs (taken before the long work)
     t0 = time.perf_counter()
     d: dict = {}
     if args.output.exists():  # parts run separately are merged into one JSON
@@ -311,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     d["meta"] = {
         "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "commit": _commit(),
+        "commit": commit,
         "python": platform.python_version(),
         "numpy": np.__version__,
         "loadavg_start": list(load0),

@@ -499,7 +499,7 @@ class UnknownScalePosterior(ExactQuadrature):
         a = self._a0 + 0.5 * self._N
         base = self._base_derivs(th, order, jacobian=jacobian)
         q = self._q_derivs(th, order)
-        u = self._b0 + 0.5 * q[0]
+        u = np.asarray(self._b0 + 0.5 * np.asarray(q[0]))
         out = [base[0] + 0.5 * q[0] - a * np.log(u)]
         if order >= 1:
             out.append(base[1] + 0.5 * q[1] - a * (0.5 * q[1]) / u[..., None])

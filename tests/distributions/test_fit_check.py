@@ -1,4 +1,4 @@
-"""Tests of ``fit_check()`` and its ``NoiseModelWarning`` (bingham_bayes/distributions/_fit_check.py).
+"""Tests of ``fit_check()`` and ``NoiseModelWarning`` (bingham_bayes/distributions/_fit_check.py).
 
 Independent checks: the statistic against a direct residual sum at an independently
 computed minimiser (``gtls`` / ``scipy.optimize``), the exact chi-square law for
