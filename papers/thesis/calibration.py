@@ -31,6 +31,9 @@ A method that cannot give an interval on a data set (e.g. a precision that is no
 positive definite at N = 50, reliability 0.3) counts as a failure; coverage and the
 ratio are over the data sets where it worked, and the failure fraction is reported.
 
+Unknown-noise-scale rows (``noise_scale="unknown"``, the given noise 4 times the true one)
+come from :func:`papers.thesis.calibration_noise_scale.noise_scale_calibration`.
+
 PMLSM rows come from :func:`papers.thesis.calibration_pmlsm.pmlsm_calibration` (online,
 joint and Algorithm 6 posteriors of the motor at 1/1000 to 1 of the eq. 7.25 noise, flat
 and eq. 7.26 priors, fixed truth and SBC form) and join the table.
@@ -491,6 +494,9 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
     else:
         results = map_fn(_cell, items, desc="calibration cells")
     rows = [r for res in results for r in res["rows"]]
+    from . import calibration_noise_scale as _ns
+
+    scale_rows = _ns.noise_scale_calibration(cfg, SEED)
     pmlsm = pmlsm_rows(quick=quick)
     pngs = []
     for setting, form in (("bgtls", "fixed"), ("bgtls", "sbc"), ("btls", "fixed"), ("btls", "sbc")):
@@ -501,7 +507,7 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
         name = f"calibration_pmlsm_{setting.replace(' ', '_')}.png"
         pmlsm_figure(pmlsm, output_dir / name, setting=setting)
         pngs.append(name)
-    md = markdown(rows, pmlsm)
+    md = markdown(rows, pmlsm) + _ns.markdown(scale_rows)
     (output_dir / "calibration.md").write_text(md + "\n")
     return {
         "figure": FIG,
@@ -517,6 +523,7 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
         },
         "rows": rows,
         "pmlsm": pmlsm,
+        "noise_scale": scale_rows,
         "comparison": _comparison(rows),
         "seconds": time.perf_counter() - t0,
     }
@@ -525,7 +532,9 @@ def run(output_dir: Path, *, quick: bool, map_fn=None) -> dict:
 def write_readme_table(output_dir: Path, readme: Path = README) -> None:
     """Replace the calibration block of ``papers/thesis/README.md`` from the run's JSON."""
     data = json.loads((Path(output_dir) / "figcalibration.json").read_text())
-    md = markdown(data["rows"], data.get("pmlsm"))
+    from .calibration_noise_scale import markdown as _ns_markdown
+
+    md = markdown(data["rows"], data.get("pmlsm")) + _ns_markdown(data.get("noise_scale", []))
     text = readme.read_text()
     if TABLE_BEGIN not in text or TABLE_END not in text:
         raise SystemExit(f"{readme} has no calibration-table markers")
