@@ -166,20 +166,20 @@ class InverseGamma:
     def __repr__(self) -> str:
         return f"InverseGamma(shape={self._a:.6g}, scale={self._b:.6g})"
 
-    def logpdf(self, c: ArrayLike) -> np.ndarray | float:
+    def logpdf(self, x: ArrayLike) -> np.ndarray | float:
         r"""Normalised log density; ``-inf`` outside (0, inf).
 
         Parameters
         ----------
-        c : array_like
-            Points.
+        x : array_like
+            Values of ``c``.
 
         Returns
         -------
         float or numpy.ndarray
             :math:`a\log b - \log\Gamma(a) - (a+1)\log c - b/c`.
         """
-        x = _validate.as_real_array(c, "c")
+        x = _validate.as_real_array(x, "x")
         a, b = self._a, self._b
         with np.errstate(divide="ignore", invalid="ignore"):
             out = np.where(
@@ -190,35 +190,35 @@ class InverseGamma:
             )
         return out[()] if out.ndim == 0 else out
 
-    def pdf(self, c: ArrayLike) -> np.ndarray | float:
+    def pdf(self, x: ArrayLike) -> np.ndarray | float:
         """Density; see :meth:`logpdf`.
 
         Parameters
         ----------
-        c : array_like
-            Points.
+        x : array_like
+            Values of ``c``.
 
         Returns
         -------
         float or numpy.ndarray
-            ``exp(logpdf(c))``.
+            ``exp(logpdf(x))``.
         """
-        return np.exp(self.logpdf(c))
+        return np.exp(self.logpdf(x))
 
-    def cdf(self, c: ArrayLike) -> np.ndarray | float:
+    def cdf(self, x: ArrayLike) -> np.ndarray | float:
         r"""Distribution function :math:`Q(a, b/c)` (regularised upper incomplete gamma).
 
         Parameters
         ----------
-        c : array_like
-            Points.
+        x : array_like
+            Values of ``c``.
 
         Returns
         -------
         float or numpy.ndarray
-            :math:`P(C \le c)`.
+            :math:`P(C \le x)`.
         """
-        return self._d.cdf(_validate.as_real_array(c, "c"))
+        return self._d.cdf(_validate.as_real_array(x, "x"))
 
     def ppf(self, q: ArrayLike) -> np.ndarray | float:
         """Quantile function.
@@ -640,7 +640,7 @@ class UnknownScalePosterior(ExactQuadrature):
         """
         return self._scale_post
 
-    def conditional(self, scale: float | None = None) -> Any:
+    def conditional(self, *, scale: float | None = None) -> Any:
         r"""Return the known-scale posterior at a fixed factor :math:`c` (noise :math:`c\Sigma`).
 
         Parameters

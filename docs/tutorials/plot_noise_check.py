@@ -146,6 +146,6 @@ plt.show()
 #   scatter about the line beyond the measurement errors, need an intrinsic-scatter
 #   model.
 # * Given :math:`c`, the posterior is the known-noise one at :math:`c\,\Sigma_i`:
-#   ``fixed.conditional(c)`` returns it (its ``direction`` and ``sample`` are those
+#   ``fixed.conditional(scale=c)`` returns it (its ``direction`` and ``sample`` are those
 #   given :math:`c`); ``fixed.sample`` draws from the marginal where it is proper
 #   (a Normal prior on the parameters and one parameter).

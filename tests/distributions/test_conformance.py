@@ -36,8 +36,10 @@ from bingham_bayes import (
     BGTLSPosterior,
     Bingham,
     BTLSPosterior,
+    InverseGamma,
     Normal,
     NormalPriorTLSPosterior,
+    UnknownScalePosterior,
     kl,
 )
 from bingham_bayes.approx.ground_truth import GroundTruth, ground_truth
@@ -126,12 +128,41 @@ MEMBERS = {
         "normalizer_method": P,
         "grid": M,
     },
+    InverseGamma: {
+        **{k: v for k, v in COMMON_DIST.items() if k != "log_kernel"},
+        "shape": P,
+        "scale": P,
+        "mean": P,
+        "mode": P,
+        "median": P,
+        "var": P,
+        "cdf": M,
+        "ppf": M,
+        "interval": M,
+    },
+    UnknownScalePosterior: {
+        **{k: v for k, v in COMMON_DIST.items() if k not in ("logpdf", "pdf")},
+        "base": P,
+        "scale_prior": P,
+        "prior": P,
+        "n_samples": P,
+        "is_proper": P,
+        "has_intercept": P,
+        "interval": M,
+        "interval_methods": P,
+        "map": M,
+        "laplace": M,
+        "residual_statistic": M,
+        "scale_posterior": M,
+        "conditional": M,
+    },
 }
 
 #: Parameters that may be positional (the data a method acts on); all else keyword-only.
 POSITIONAL = {
     "x", "theta", "w", "shape", "confidence", "other", "index", "D", "D_new", "D_prior",
     "noise_var", "Sigma", "prior_mean", "prior_cov", "X", "mean", "precision", "ax", "n",
+    "q",
 }  # fmt: skip
 
 

@@ -181,7 +181,7 @@ def test_scale_invariance_and_c_estimate():
     np.testing.assert_allclose(cond.Sigma, fc.res_var * a.base.Sigma, rtol=1e-12)
     np.testing.assert_allclose(cond.map(), a.map(), rtol=1e-9)
     cond_b = BGTLSPosterior.from_data(D[:, :1].repeat(2, 1) * [1, 1.5] + [0, 0.1],
-                                      np.eye(2), noise_scale="unknown").conditional(2.0)
+                                      np.eye(2), noise_scale="unknown").conditional(scale=2.0)
     assert cond_b.direction.dim == 2  # given c, the direction is Bingham
 
 
