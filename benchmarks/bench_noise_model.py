@@ -14,6 +14,9 @@ Parts (each its own JSON block):
   sets per cell (N = 500 at reliability 0.5 and 0.9, N = 10 at 0.9), the fraction of
   two-sided p-values below 0.05 and below 1e-3, and the rate of the
   ``NoiseModelWarning`` of the first ``map()`` (its false-alarm rate).
+* ``nulls``: where the chi-square law is not right (common ``Sigma``, small N, low
+  reliability: N = 10 at 0.5, N = 20 and 50 at 0.3): KS uniformity of the lower-tail
+  p-value with ``null="chi2"`` and with ``null="bootstrap"`` on the same data sets.
 * ``mistake``: standard deviations given as variances (sx, sy uniform in 0.2-0.3 per
   point, N = 50, line with intercept, ``row_var=[sx, sy]`` instead of
   ``[sx**2, sy**2]``), 200 data sets: the fraction of first ``map()`` calls that warn,
@@ -133,6 +136,28 @@ def part_pvalues(reps: int, rng: np.random.Generator) -> list[dict]:
     return out
 
 
+NULL_CELLS = ((10, 0.5), (20, 0.3), (50, 0.3))
+
+
+def part_nulls(reps: int, rng: np.random.Generator) -> list[dict]:
+    out = []
+    for n, rel in NULL_CELLS:
+        t0 = time.perf_counter()
+        p = {"chi2": [], "bootstrap": []}
+        for _ in range(reps):
+            post = _data("BGTLS common", n, rel, rng)()
+            for null in p:
+                p[null].append(post.fit_check(null=null).pvalue_lower)
+        row = {"N": n, "reliability": rel, "reps": reps, "seconds": time.perf_counter() - t0}
+        for null, v in p.items():
+            row[f"ks_pvalue_{null}"] = float(stats.kstest(v, "uniform").pvalue)
+            row[f"frac_lower_below_0.025_{null}"] = float(np.mean(np.array(v) < 0.025))
+            row[f"frac_upper_below_0.025_{null}"] = float(np.mean(np.array(v) > 0.975))
+        out.append(row)
+        print(row, flush=True)
+    return out
+
+
 def part_mistake(reps: int, rng: np.random.Generator) -> dict:
     n = 50
     flagged = {"sd given as variance": 0, "right variances": 0}
@@ -194,6 +219,10 @@ def acceptance(d: dict) -> dict:
     if "pvalues" in d:
         acc["pvalues_uniform_ks_p_min"] = min(c["ks_pvalue"] for c in d["pvalues"])
         acc["false_alarm_rate_max"] = max(c["warning_rate"] for c in d["pvalues"])
+    if "nulls" in d:
+        acc["bootstrap_ks_p_min_where_chi2_is_not"] = min(
+            c["ks_pvalue_bootstrap"] for c in d["nulls"]
+        )
     if "mistake" in d:
         m = d["mistake"]
         acc["mistake_flagged_ge_0.99"] = m["sd given as variance"] >= 0.99
@@ -208,11 +237,13 @@ def acceptance(d: dict) -> dict:
 
 def table(d: dict) -> str:
     m = d["meta"]
-    lines = [
-        f"Measured {m['date_utc']}, {m['machine']}, commit {m['commit']}, load "
-        f"{m['loadavg_start'][0]:.1f} at start (`{m['command']}`, {m['seconds']:.0f} s).",
-        "",
-    ]
+    lines = [f"Machine {m['machine']}; per part (date, commit, 1-min load at start, seconds):"]
+    for part, pm in d.get("meta_parts", {}).items():
+        lines.append(
+            f"`{part}` {pm['date_utc']}, {pm['commit']}, load {pm['loadavg_start'][0]:.1f}, "
+            f"{pm['seconds']:.0f} s" + (" (quick)" if pm.get("quick") else "") + ";"
+        )
+    lines += [f"last command `{m['command']}`.", ""]
     if "pvalues" in d:
         lines += [
             "Fit-check p-values on data that follow the model (uniform if right):",
@@ -227,6 +258,24 @@ def table(d: dict) -> str:
                 f"{c['frac_p_below_1e-3']:.3f} | {c['warning_rate']:.3f} |"
             )
         lines.append(f"\n({d['pvalues'][0]['reps']} data sets per cell.)\n")
+    if "nulls" in d:
+        lines += [
+            "Where the chi-square law is not right (common Sigma, small N, low reliability): "
+            "KS p-value of uniformity, and the fractions of lower / upper one-sided p-values "
+            "below 0.025 (0.025 each when right):",
+            "",
+            "| N | reliability | KS p, chi2 | KS p, bootstrap | tails, chi2 | tails, bootstrap |",
+            "|---|---|---|---|---|---|",
+        ]
+        for c in d["nulls"]:
+            lines.append(
+                f"| {c['N']} | {c['reliability']} | {c['ks_pvalue_chi2']:.2g} | "
+                f"{c['ks_pvalue_bootstrap']:.3f} | {c['frac_lower_below_0.025_chi2']:.3f} / "
+                f"{c['frac_upper_below_0.025_chi2']:.3f} | "
+                f"{c['frac_lower_below_0.025_bootstrap']:.3f} / "
+                f"{c['frac_upper_below_0.025_bootstrap']:.3f} |"
+            )
+        lines.append(f"\n({d['nulls'][0]['reps']} data sets per cell.)\n")
     if "mistake" in d:
         mm = d["mistake"]
         lines += [
@@ -282,7 +331,7 @@ def _commit() -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small counts (smoke test)")
-    ap.add_argument("--parts", default="pvalues,mistake,scale")
+    ap.add_argument("--parts", default="pvalues,nulls,mistake,scale")
     ap.add_argument("--output", type=Path, default=OUT)
     ap.add_argument("--table", type=Path, default=None)
     ap.add_argument("--write-readme", action="store_true")
@@ -292,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     rp, rm, rs = QUICK if args.quick else (REPS_P, REPS_M, REPS_S)
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
-    bad = set(parts) - {"pvalues", "mistake", "scale"}
+    bad = set(parts) - {"pvalues", "nulls", "mistake", "scale"}
     if bad:
         ap.error(f"--parts: unknown part(s) {sorted(bad)}")
     load0 = os.getloadavg()
@@ -302,13 +351,25 @@ def main(argv: list[str] | None = None) -> int:
     if args.output.exists():  # parts run separately are merged into one JSON
         d = json.loads(args.output.read_text())
     gen = np.random.default_rng(SEED)
-    seeds = dict(zip(("pvalues", "mistake", "scale"), gen.spawn(3), strict=True))
-    if "pvalues" in parts:
-        d["pvalues"] = part_pvalues(rp, seeds["pvalues"])
-    if "mistake" in parts:
-        d["mistake"] = part_mistake(rm, seeds["mistake"])
-    if "scale" in parts:
-        d["scale"] = part_scale(rs, seeds["scale"])
+    seeds = dict(zip(("pvalues", "mistake", "scale", "nulls"), gen.spawn(4), strict=True))
+    runners = {
+        "pvalues": lambda: part_pvalues(rp, seeds["pvalues"]),
+        "nulls": lambda: part_nulls(rp, seeds["nulls"]),
+        "mistake": lambda: part_mistake(rm, seeds["mistake"]),
+        "scale": lambda: part_scale(rs, seeds["scale"]),
+    }
+    d.setdefault("meta_parts", {})
+    for part in ("pvalues", "nulls", "mistake", "scale"):
+        if part in parts:
+            tp, lp = time.perf_counter(), os.getloadavg()
+            d[part] = runners[part]()
+            d["meta_parts"][part] = {
+                "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+                "commit": commit,
+                "loadavg_start": list(lp),
+                "seconds": time.perf_counter() - tp,
+                "quick": bool(args.quick),
+            }
     d["meta"] = {
         "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
@@ -320,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": time.perf_counter() - t0,
         "command": "python benchmarks/bench_noise_model.py"
         + (" --quick" if args.quick else "")
-        + ("" if args.parts == "pvalues,mistake,scale" else f" --parts {args.parts}"),
+        + ("" if args.parts == "pvalues,nulls,mistake,scale" else f" --parts {args.parts}"),
         "seed": SEED,
     }
     d["acceptance"] = acceptance(d)
