@@ -93,11 +93,21 @@ class NoiseModelWarning(UserWarning):
 
     Examples
     --------
-    Make it an error where a contradiction must stop the analysis:
+    Make it an error where a contradiction must stop the analysis (here the variances
+    given are a quarter of the true ones):
 
     >>> import warnings
-    >>> from bingham_bayes import NoiseModelWarning
-    >>> warnings.simplefilter("error", NoiseModelWarning)  # doctest: +SKIP
+    >>> import numpy as np
+    >>> from bingham_bayes import BGTLSPosterior, NoiseModelWarning, simulate_eiv
+    >>> D = simulate_eiv([1.5], 200, Sigma=0.2 * np.eye(2), rng=0)
+    >>> post = BGTLSPosterior.from_data(D, 0.05 * np.eye(2))
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", NoiseModelWarning)
+    ...     try:
+    ...         post.map()
+    ...     except NoiseModelWarning as w:
+    ...         print(str(w)[:58])
+    BGTLSPosterior: fit check: standardised residual statistic
     """
 
 
@@ -129,6 +139,15 @@ class FitCheck:
         (``dof`` for ``"chi2"``).
     theta : numpy.ndarray, shape (m,)
         Where the statistic was evaluated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from bingham_bayes import BGTLSPosterior, simulate_eiv
+    >>> D = simulate_eiv([1.5, 0.3], 500, Sigma=0.1 * np.eye(2), intercept=True, rng=0)
+    >>> fc = BGTLSPosterior.from_data(D, 0.1 * np.eye(2), intercept=True).fit_check()
+    >>> fc.dof, fc.null, bool(0.8 < fc.res_var < 1.2), bool(fc.pvalue > 1e-3)
+    (498, 'chi2', True, True)
     """
 
     statistic: float
