@@ -42,6 +42,7 @@ def test_outputs(out):
         assert (out / name).stat().st_size > 10_000
     md = (out / "calibration.md").read_text()
     assert "B-GTLS, fixed truth" in md and "KL to the structural reference" in md
+    assert "Unknown noise scale" in md and data["noise_scale"]
     assert data["comparison"]
     cells = {(r["setting"], r["form"], r["reliability"], r["n"], r["method"]) for r in data["rows"]}
     q = calibration.QUICK
