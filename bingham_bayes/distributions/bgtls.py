@@ -834,8 +834,15 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         -----
         The first :meth:`map` or :meth:`interval` warns with
         :class:`~bingham_bayes.NoiseModelWarning` when the p-value is below 1e-3.
-        Uniformity of the p-values and the rates of the warning are measured by
-        ``python benchmarks/bench_noise_model.py`` (``benchmarks/README.md``).
+        Measured by ``python benchmarks/bench_noise_model.py`` (1000 data sets per cell;
+        a line with an intercept, or two regressors one of them exact): the p-values are
+        uniform (Kolmogorov-Smirnov p 0.07-0.95) for a common ``Sigma``, per-point
+        variances and an error-free column at N = 500 (reliability 0.5, 0.9; chi-square)
+        and N = 10 (reliability 0.9; bootstrap), and the warning's false-alarm rate is
+        0-0.003 (0.001 expected). Where the chi-square law fails (reliability 0.3, N = 20
+        and 50: KS p 1e-6) the bootstrap null is uniform (KS p 0.15, 0.32). Standard
+        deviations 0.2-0.3 given as variances (N = 50): flagged in 200 of 200 data sets;
+        the right variances in 1 of 200.
         """
         return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 

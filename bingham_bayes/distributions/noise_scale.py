@@ -632,11 +632,17 @@ class UnknownScalePosterior(ExactQuadrature):
 
         Notes
         -----
-        Coverage of the 95 % interval of c (``python benchmarks/bench_noise_model.py``,
-        one regressor and an intercept, flat prior, 400 data sets per cell, the given
-        Sigma 1/4, 1 and 4 times the true one -- the same numbers, the method is
-        scale-invariant): see ``benchmarks/README.md`` (noise model); calibrated where
-        the chi-square law of the fit check holds (N - m >= 50 at reliability >= 0.5).
+        Coverage of the 95 % interval of c, ``python benchmarks/bench_noise_model.py``
+        (one regressor and an intercept, flat prior, Jeffreys' prior on c, 400 data sets
+        per cell, binomial SE 0.011): 0.927-0.980 over the given Sigma 1/4, 1 and 4 times
+        the true one, reliability 0.5 and 0.9, N = 50 and 500 (the method is
+        scale-invariant, so the factor only changes the data sets drawn). It rests on the
+        chi-square law of :math:`Q(\hat\theta)/c`, which is skewed at small N and low
+        reliability (the ``nulls`` measurements in ``benchmarks/README.md``: at
+        reliability 0.3, N = 20-50, the statistic falls below its 2.5 % chi-square
+        quantile in 3.1-3.5 % of data sets and above its 97.5 % quantile in 0.6-1.1 %),
+        so there the interval of c is shifted towards small values, its total coverage
+        staying near nominal.
         """
         return self._scale_post
 
@@ -848,10 +854,18 @@ class UnknownScalePosterior(ExactQuadrature):
 
         Notes
         -----
-        Coverage of the default 95 % interval (``python benchmarks/bench_noise_model.py``;
-        one regressor and an intercept, flat prior, 400 data sets per cell, the given
-        Sigma 1/4, 1 and 4 times the true one): see ``benchmarks/README.md`` (noise model).
-        The method is scale-invariant, so the three factors give the same intervals.
+        Coverage of the default 95 % interval, ``python benchmarks/bench_noise_model.py``
+        (``y = 1.0 x + 0.5``, true x N(0, 1), the same noise variance on x and y, flat
+        prior, Jeffreys' prior on c, 400 data sets per cell, binomial SE 0.011), the
+        given Sigma 1/4, 1 and 4 times the true one, reliability 0.5 and 0.9, N = 50 and
+        500: slope 0.938-0.960, intercept 0.932-0.978. The method is scale-invariant (the
+        same data with Sigma times any factor give the same intervals), so it inherits
+        the calibration of the default EIV interval: trust it where that is calibrated
+        (see ``BGTLSPosterior.interval``; least good at low reliability and small N);
+        the per-cell numbers over the calibration map (reliability 0.3-0.9, N = 50-2000,
+        also ``NormalPriorTLSPosterior``) are in ``papers/thesis/README.md``. The
+        ``"laplace"`` and exact methods ignore the EIV term and are too narrow at low
+        reliability, as for the known-scale posterior.
         """
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", _fit_check.NoiseModelWarning)

@@ -368,7 +368,9 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         The first :meth:`map` or :meth:`interval` warns with
         :class:`~bingham_bayes.NoiseModelWarning` when the p-value is below 1e-3. After
         ``update(..., forgetting < 1)`` the statistic is not chi-square: do not use it.
-        Measured by ``python benchmarks/bench_noise_model.py``.
+        Measured by ``python benchmarks/bench_noise_model.py`` (1000 data sets per cell,
+        m = 1): p-values uniform (KS p 0.34-0.98) at N = 500 (reliability 0.5, 0.9) and
+        N = 10 (0.9, bootstrap); false-alarm rate of the warning 0-0.002.
         """
         return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
