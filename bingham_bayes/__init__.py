@@ -29,7 +29,8 @@ from .distributions._fit_check import FitCheck, NoiseModelWarning
 from .distributions.bgtls import BGTLSPosterior, conjugate_prior
 from .distributions.bingham import Bingham, BinghamFitWarning
 from .distributions.btls import BTLSPosterior
-from .distributions.noise_scale import InverseGamma, UnknownScalePosterior
+from .distributions.inverse_gamma import InverseGamma
+from .distributions.noise_scale import UnknownScalePosterior
 from .distributions.normal import Normal, fuse
 from .distributions.normal_prior_tls import NormalPriorTLSPosterior
 from .simulate import simulate_eiv

@@ -45,14 +45,15 @@ raises ``EIVUnavailableError`` (``_interface`` module notes).
 :class:`FitCheck`: the standardised residual statistic, its degrees of freedom,
 ``res_var`` and a calibrated p-value; :mod:`._fit_check`), and their first ``map()`` or
 ``interval()`` warns with :class:`NoiseModelWarning` when it fails. Noise known only up to
-a factor: ``from_data(..., noise_scale="unknown")`` (:mod:`.noise_scale`).
+a factor: ``from_data(..., noise_scale="unknown")`` (:mod:`.noise_scale`, :mod:`.inverse_gamma`).
 """
 
 from ._fit_check import FitCheck, NoiseModelWarning
 from .bgtls import BGTLSPosterior
 from .bingham import Bingham, BinghamFitWarning
 from .btls import BTLSPosterior
-from .noise_scale import InverseGamma, UnknownScalePosterior
+from .inverse_gamma import InverseGamma
+from .noise_scale import UnknownScalePosterior
 from .normal import Normal, fuse
 from .normal_prior_tls import NormalPriorTLSPosterior
 

@@ -145,7 +145,7 @@ class BTLSPosterior:
         scale_prior : "jeffreys" or InverseGamma, optional
             Prior of ``c`` with ``noise_scale="unknown"``: Jeffreys' ``1/c`` (improper;
             needs more rows than parameters) or a proper
-            :class:`~bingham_bayes.distributions.noise_scale.InverseGamma`.
+            :class:`~bingham_bayes.distributions.inverse_gamma.InverseGamma`.
 
         Returns
         -------
