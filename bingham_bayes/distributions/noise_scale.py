@@ -648,12 +648,11 @@ class UnknownScalePosterior(ExactQuadrature):
         (see ``BGTLSPosterior.interval``). Over the calibration map (``python -m
         papers.thesis calibration``, its unknown-scale rows; two correlated regressors,
         given noise 4 times the true one, 400 data sets per cell): ``BGTLSPosterior``
-        with an intercept, flat prior, 0.925-0.978 for reliability 0.5-0.9 and N >= 200
-        or reliability >= 0.7 at N = 50, but 0.915 / 0.927 (slopes) at reliability 0.5,
-        N = 50 and 0.907 / 0.905 at reliability 0.3, N = 50 (the small-sample
-        under-coverage of the EIV sandwich); ``NormalPriorTLSPosterior`` (weak prior)
-        0.935-0.968, 0.917 at reliability 0.3, N = 50. The interval of c covers
-        0.932-0.970 in every cell. The
+        with an intercept, flat prior, 0.925-0.973 in every cell of reliability 0.3-0.9
+        by N = 50-2000 except N = 50 at reliability 0.5 (slopes 0.915, 0.927) and 0.3
+        (0.907, 0.905): the small-sample under-coverage of the EIV sandwich;
+        ``NormalPriorTLSPosterior`` (weak prior) 0.935-0.968, and 0.917 at reliability
+        0.3, N = 50. The interval of c covers 0.932-0.970 in every cell. The
         ``"laplace"`` and exact methods ignore the EIV term and are too narrow at low
         reliability, as for the known-scale posterior.
         """
