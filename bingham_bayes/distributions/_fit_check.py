@@ -36,6 +36,11 @@ parametric bootstrap from the fitted model:
   variance match the replicates' (two-moment matching; smooth in the tails, where a
   plain bootstrap count cannot reach 1e-3 with a few hundred replicates).
 
+Limits (measured, ``benchmarks/bench_noise_model.py`` and the ``BGTLSPosterior.fit_check``
+docstring): with per-row covariances the fitted rows are used as they are (the spread
+correction of the common-``Sigma`` draw is not applied), and at reliability 0.3 with
+N = 20-50 neither null is calibrated there.
+
 Both tails are reported (``pvalue`` is two-sided, :math:`2\min(P_{lo}, P_{hi})`): a
 small statistic means ``Sigma`` is too large (e.g. standard deviations given where
 variances were expected, when they are below 1), a large one that it is too small or

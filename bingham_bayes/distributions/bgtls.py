@@ -842,7 +842,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         0-0.003 (0.001 expected). Where the chi-square law fails (reliability 0.3, N = 20
         and 50: KS p 1e-6) the bootstrap null is uniform (KS p 0.15, 0.32). Standard
         deviations 0.2-0.3 given as variances (N = 50): flagged in 200 of 200 data sets;
-        the right variances in 1 of 200.
+        the right variances in 1 of 200. Not calibrated: per-point variances at low
+        reliability and small N (reliability 0.3, N = 20 and 50, 300 data sets: KS p
+        below 1e-3 for the bootstrap, 0.04 and below 1e-3 for chi-square; both put too
+        few p-values in the upper tail, 0.3 % below 0.025 where 2.5 % are expected),
+        where the p-value is only indicative.
         """
         return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
