@@ -844,9 +844,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         deviations 0.2-0.3 given as variances (N = 50): flagged in 200 of 200 data sets;
         the right variances in 1 of 200. Not calibrated: per-point variances at low
         reliability and small N (reliability 0.3, N = 20 and 50, 300 data sets: KS p
-        below 1e-3 for the bootstrap, 0.04 and below 1e-3 for chi-square; both put too
-        few p-values in the upper tail, 0.3 % below 0.025 where 2.5 % are expected),
-        where the p-value is only indicative.
+        below 1e-3 for the bootstrap at both N, below 1e-3 and 0.04 for chi-square; both
+        put too few p-values in the upper tail, 0.3 % above 0.975 where 2.5 % are
+        expected), where the p-value is only indicative.
         """
         return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
