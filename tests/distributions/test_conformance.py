@@ -35,8 +35,10 @@ from bingham_bayes import (
     BGTLSPosterior,
     Bingham,
     BTLSPosterior,
+    InverseGamma,
     Normal,
     NormalPriorTLSPosterior,
+    UnknownScalePosterior,
     kl,
 )
 from bingham_bayes.approx.ground_truth import GroundTruth, ground_truth
@@ -60,6 +62,7 @@ POSTERIOR = {
     "laplace": M,
     "from_data": C,
     "update": M,
+    "fit_check": M,
 }
 MEMBERS = {
     Bingham: {
@@ -149,6 +152,34 @@ MEMBERS = {
         "upper_bound": M,
         "lower_bound": M,
         "interval": M,
+    },
+    InverseGamma: {
+        **{k: v for k, v in COMMON_DIST.items() if k != "log_kernel"},
+        "shape": P,
+        "scale": P,
+        "mean": P,
+        "mode": P,
+        "median": P,
+        "var": P,
+        "cdf": M,
+        "ppf": M,
+        "interval": M,
+    },
+    UnknownScalePosterior: {
+        **{k: v for k, v in COMMON_DIST.items() if k not in ("logpdf", "pdf")},
+        "base": P,
+        "scale_prior": P,
+        "prior": P,
+        "n_samples": P,
+        "is_proper": P,
+        "has_intercept": P,
+        "interval": M,
+        "interval_methods": P,
+        "map": M,
+        "laplace": M,
+        "residual_statistic": M,
+        "scale_posterior": M,
+        "conditional": M,
     },
 }
 
