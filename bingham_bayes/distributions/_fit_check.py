@@ -227,16 +227,23 @@ class _Data:
     Sigma: np.ndarray | None = None  # common covariance (gram)
     D: np.ndarray | None = None  # rows (rows)
     S: np.ndarray | None = None  # (N, n, n) (rows)
+    family: Any = None  # the posterior's class (rows: its damped Newton refits)
+
+
+def _family(post: Any) -> str | None:
+    """``"bgtls"``, ``"btls"``, ``"normal_prior_tls"`` (the class's ``_FAMILY``) or None.
+
+    Dispatch by a class attribute, not ``isinstance``: this module sits below the
+    posterior classes, which call it (no import cycle).
+    """
+    return getattr(type(post), "_FAMILY", None)
 
 
 def _ingredients(post: Any) -> _Data | str:
     """Return the data part of a posterior, or why the check does not apply (a str)."""
-    from .bgtls import BGTLSPosterior
-    from .btls import BTLSPosterior
-    from .normal_prior_tls import NormalPriorTLSPosterior
-
     m = post.dim
-    if isinstance(post, BGTLSPosterior):
+    fam = _family(post)
+    if fam == "bgtls":
         N = post.n_samples
         if post.effective_samples != N or post.forgetting != 1.0:
             return "the rows carry forgetting weights (the law of Q is then not chi-square)"
@@ -244,15 +251,15 @@ def _ingredients(post: Any) -> _Data | str:
             D, S, w = post._rows
             if not np.all(w == 1.0):
                 return "the rows carry weights"
-            return _Data("rows", m, D.shape[0], D=D, S=S)
+            return _Data("rows", m, D.shape[0], D=D, S=S, family=type(post))
         phi = getattr(post, "_phi", None)
         Om = post._Omega if phi is None else post._Omega - phi
         return _Data("gram", m, N, M=-2.0 * Om, Sigma=post._Sigma)
-    if isinstance(post, BTLSPosterior):
+    if fam == "btls":
         Om = post._Omega if post._prior is None else post._Omega - post._prior
         s2 = post.noise_var
         return _Data("gram", m, post.n_samples, M=-2.0 * s2 * Om, Sigma=s2 * np.eye(m + 1))
-    if isinstance(post, NormalPriorTLSPosterior):
+    if fam == "normal_prior_tls":
         s2 = post.noise_var
         return _Data("gram", m, post._n, M=-2.0 * s2 * post._Omega, Sigma=s2 * np.eye(m + 1))
     raise TypeError(
@@ -305,12 +312,13 @@ def _qmin_gram(M: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return val[..., 0], t
 
 
-def _qmin_rows(D: np.ndarray, S: np.ndarray, theta0: np.ndarray | None = None):
-    """Minimum of sum r_i^2 / s_i over theta for per-row covariances (damped Newton)."""
-    from .bgtls import BGTLSPosterior
+def _qmin_rows(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray | None = None):
+    """Minimum of sum r_i^2 / s_i over theta for per-row covariances (damped Newton).
 
+    ``family`` is the posterior class (``BGTLSPosterior``) whose MAP solver is used.
+    """
     N = D.shape[0]
-    twin = BGTLSPosterior._from_rows(
+    twin = family._from_rows(
         D, S, np.ones(N), prior=None, n=N, neff=float(N), forgetting=1.0
     )
     with warnings.catch_warnings():
@@ -370,7 +378,7 @@ def _minimum(d: _Data) -> tuple[float, np.ndarray]:
         q, t = _qmin_gram(d.M, d.Sigma)
         q, th = float(q), t[:-1]
     else:
-        q, th = _qmin_rows(d.D, d.S)
+        q, th = _qmin_rows(d.family, d.D, d.S)
     if not (math.isfinite(q) and np.all(np.isfinite(th))):
         raise ValueError(
             "the residual statistic has no minimiser here (no GTLS / TLS solution: the "
@@ -430,7 +438,7 @@ def _bootstrap_rows(d: _Data, theta: np.ndarray, size: int, rng: np.random.Gener
     for b0 in range(0, size, chunk):
         nb = min(chunk, size - b0)
         E = np.einsum("nij,bnj->bni", L, rng.standard_normal((nb,) + D.shape))
-        out[b0 : b0 + nb] = _qmin_rows_batch(Dhat[None] + E, S, theta)
+        out[b0 : b0 + nb] = _qmin_rows_batch(d.family, Dhat[None] + E, S, theta)
     return out
 
 
@@ -455,7 +463,8 @@ def _q_rows_derivs(theta: np.ndarray, D: np.ndarray, S: np.ndarray):
     return q, grad, hess
 
 
-def _qmin_rows_batch(D: np.ndarray, S: np.ndarray, theta0: np.ndarray, steps: int = 30):
+def _qmin_rows_batch(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray,
+                     steps: int = 30):
     """Minimum of Q for each data set of a batch: vectorised Newton from ``theta0``.
 
     Data sets whose Newton iteration does not settle (a non-positive-definite
@@ -483,7 +492,7 @@ def _qmin_rows_batch(D: np.ndarray, S: np.ndarray, theta0: np.ndarray, steps: in
     q = _q_rows_derivs(th, D, S)[0]
     conv = ok & (np.abs(q_old - q) <= 1e-9 * np.maximum(q, 1.0))
     for b in np.flatnonzero(~conv):
-        q[b] = _qmin_rows(D[b], S, theta0=theta0)[0]
+        q[b] = _qmin_rows(family, D[b], S, theta0=theta0)[0]
     return q
 
 

@@ -1088,6 +1088,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
     _EIV_NOISE = "sigma"  # the noise model of its EIV covariance (_eiv.py)
+    _FAMILY = "bgtls"  # how _fit_check / noise_scale (below it) tell the class
     _INTERVALS = {
         "eiv": _eiv.interval_eiv,
         "exact": _interval_exact,

@@ -575,6 +575,7 @@ class BTLSPosterior:
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
     _EIV_NOISE = "isotropic"  # the noise model of its EIV covariance (_eiv.py)
+    _FAMILY = "btls"  # how _fit_check / noise_scale (below it) tell the class
     _INTERVALS = {
         "eiv": _eiv.interval_eiv,
         "quadrature": _interval_quadrature,

@@ -260,14 +260,12 @@ class UnknownScalePosterior(ExactQuadrature):
 
     def _base_derivs(self, th: np.ndarray, order: int, *, jacobian: bool = True):
         from . import _btls_common as _c
-        from .bgtls import BGTLSPosterior
-        from .btls import BTLSPosterior
 
         b = self._base
-        if isinstance(b, BGTLSPosterior):
+        if _fit_check._family(b) == "bgtls":
             return b._derivs(th, order)
         f = _c.rayleigh(th, b._Omega, order)
-        if isinstance(b, BTLSPosterior):
+        if _fit_check._family(b) == "btls":
             if jacobian:
                 f = tuple(x + y for x, y in zip(f, _c.jacobian_terms(th, order), strict=True))
             return f
@@ -345,12 +343,10 @@ class UnknownScalePosterior(ExactQuadrature):
     # ------------------------------------------------------------------ estimates
     @functools.cached_property
     def _map(self) -> np.ndarray:
-        from .btls import BTLSPosterior
-
         flat = self._prior is None and not np.any(self._extra_matrix())
         if flat:
             return np.asarray(self._theta_flat, dtype=float)
-        jac = not isinstance(self._base, BTLSPosterior)
+        jac = _fit_check._family(self._base) != "btls"
 
         def fun(x):
             v, g, h = self._kernel_derivs(x, 2, jacobian=jac)
@@ -365,10 +361,8 @@ class UnknownScalePosterior(ExactQuadrature):
 
     def _extra_matrix(self) -> np.ndarray:
         """Return the prior matrix inside the base ``Omega`` (conjugate or Bingham), or 0."""
-        from .btls import BTLSPosterior
-
         b = self._base
-        if isinstance(b, BTLSPosterior):
+        if _fit_check._family(b) == "btls":
             return 0.0 if b._prior is None else b._prior
         phi = getattr(b, "_phi", None)
         return 0.0 if phi is None else phi
@@ -445,35 +439,32 @@ class UnknownScalePosterior(ExactQuadrature):
             Of the base's class; its ``direction`` and ``sample`` are those given
             :math:`c`. Prior matrices are kept as given.
         """
-        from .bgtls import BGTLSPosterior
-        from .btls import BTLSPosterior
-        from .normal_prior_tls import NormalPriorTLSPosterior
-
         c = self._c_hat if scale is None else _positive(scale, "scale")
         b = self._base
-        if isinstance(b, BGTLSPosterior):
+        family = type(b)  # the base's class (no import of it: it imports this module)
+        if _fit_check._family(b) == "bgtls":
             if b.heteroscedastic:
                 D, S, w = b._rows
-                out = BGTLSPosterior._from_rows(
+                out = family._from_rows(
                     D, c * S, w, prior=b.prior, n=b.n_samples, neff=b.effective_samples,
                     forgetting=b.forgetting,
                 )
             else:
                 phi = self._extra_matrix()
                 Om = -0.5 * self._d.M + c * phi
-                out = BGTLSPosterior(
+                out = family(
                     Om, c * b._Sigma, prior=b.prior, n_samples=b.n_samples,
                     forgetting=b.forgetting,
                 )
                 out._phi = None if getattr(b, "_phi", None) is None else c * phi
             out._intercept = b._intercept
             return out
-        if isinstance(b, BTLSPosterior):
+        if _fit_check._family(b) == "btls":
             phi = self._extra_matrix()
             Om = (b._Omega - phi) / c + phi
-            return BTLSPosterior(Om, noise_var=c * b.noise_var, n_samples=b.n_samples,
+            return family(Om, noise_var=c * b.noise_var, n_samples=b.n_samples,
                                  prior=b._prior)
-        return NormalPriorTLSPosterior(
+        return family(
             b._Omega / c, b.prior, noise_var=c * b.noise_var, n_samples=b._n
         )
 
@@ -526,7 +517,7 @@ class UnknownScalePosterior(ExactQuadrature):
 
     # ------------------------------------------------------------------ intervals
     def _eiv_normal_scaled(self) -> tuple[np.ndarray, np.ndarray]:
-        from ..approx.eiv import eiv_terms  # lazy: approx imports distributions
+        from ._eiv import eiv_terms
 
         th = self._map
         terms = eiv_terms(self._base, th)

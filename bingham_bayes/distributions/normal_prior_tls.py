@@ -506,6 +506,7 @@ class NormalPriorTLSPosterior(ExactQuadrature):
 
     #: interval methods: name -> implementation ``f(self, confidence, *, kind, size, rng)``
     _EIV_NOISE = "isotropic"  # the noise model of its EIV covariance (_eiv.py)
+    _FAMILY = "normal_prior_tls"  # how _fit_check / noise_scale (below it) tell the class
     _INTERVALS = {
         "eiv": _eiv.interval_eiv,
         "quadrature": ExactQuadrature._interval_quadrature,
