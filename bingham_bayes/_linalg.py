@@ -27,7 +27,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
 __all__ = [
     "GenEig",
@@ -246,6 +245,8 @@ def min_generalized_eig_data(
     # transpose of a C-ordered product) so that LAPACK's QR needs no copy
     M = sc[:, None] * np.hstack([U0, Ur])
     Y = np.dot(M.T, X.T).T
+    from scipy import linalg  # on first use: keeps the package import light
+
     R = np.triu(linalg.qr(Y, mode="r", overwrite_a=True, check_finite=False)[0][:n])
     if R.shape[0] < n:  # fewer rows than columns: the missing rows of R are zero
         R = np.vstack([R, np.zeros((n - R.shape[0], n))])

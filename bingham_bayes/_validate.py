@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _linalg
+
 __all__ = [
     "as_real_array",
     "as_finite_array",
@@ -23,6 +25,7 @@ __all__ = [
     "as_unit_vectors",
     "as_shape",
     "as_forgetting",
+    "check_t_sigma",
     "SYMMETRY_RTOL",
     "UNIT_NORM_TOL",
 ]
@@ -482,3 +485,15 @@ def as_forgetting(forgetting: float, name: str = "forgetting") -> float:
     if not np.isfinite(lam) or not (0.0 < lam <= 1.0):
         raise ValueError(f"`{name}` must lie in (0, 1]; got {forgetting!r}")
     return lam
+
+
+def check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
+    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]`` (tested in unit-free scaling)."""
+    sc = _linalg.equilibrate(S)
+    w, U = np.linalg.eigh(S * sc[:, None] * sc[None, :])
+    null = w <= _linalg.NULL_RTOL * max(float(np.max(np.abs(w))), np.finfo(float).tiny)
+    if float(np.sum(U[-1, null] ** 2)) > 1e-12:
+        raise ValueError(
+            f"`{name}` vanishes on some t = [theta; -1] (t' Sigma t = 0): its null space "
+            "must lie in the regressor coordinates (an exact output makes the kernel singular)"
+        )

@@ -107,3 +107,42 @@ def test_papers_runs_from_any_directory(tmp_path):
     data = json.loads((tmp_path / "out" / "fig5_1.json").read_text())
     assert data["figure"] == "5.1" and data["quick"] is True
     assert (tmp_path / "out" / data["png"]).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("target", ["bingham_bayes", "bingham_bayes.pmlsm", "bingham_bayes.cli"])
+def test_package_namespace_is_lazy(target, tmp_path):
+    """``import bingham_bayes`` (and the command line's module) loads no scipy: the public
+    names resolve on first use (PEP 562), so the command line starts quickly."""
+    assert heavy_modules_loaded("import", target, cwd=tmp_path) == []
+    spec = json.dumps(["import", target, [], ["scipy"]])
+    proc = subprocess.run([sys.executable, "-c", _DRIVER, spec], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == []
+
+
+def test_lazy_names_resolve_to_their_homes():
+    """Every public name of the lazy namespaces is the object of its defining module."""
+    code = textwrap.dedent(
+        """
+        import importlib
+        import bingham_bayes as bb
+        for pkg in ("bingham_bayes", "bingham_bayes.pmlsm", "bingham_bayes.distributions",
+                    "bingham_bayes.recursive"):
+            mod = importlib.import_module(pkg)
+            for name in mod.__all__:
+                assert getattr(mod, name) is not None, (pkg, name)
+                assert name in dir(mod), (pkg, name)
+        import bingham_bayes.faddeeva as f
+        assert f is bb.faddeeva and f is importlib.import_module("bingham_bayes.special.faddeeva")
+        assert bb.Bingham is importlib.import_module("bingham_bayes.distributions.bingham").Bingham
+        try:
+            bb.no_such_name
+        except AttributeError:
+            print("ok")
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "ok"

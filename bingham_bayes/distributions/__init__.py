@@ -42,11 +42,16 @@ regressors are noisy. Where the EIV covariance does not exist the default warns
 raises ``EIVUnavailableError`` (``_interface`` module notes).
 """
 
-from .bgtls import BGTLSPosterior
-from .bingham import Bingham, BinghamFitWarning
-from .btls import BTLSPosterior
-from .normal import Normal, fuse
-from .normal_prior_tls import NormalPriorTLSPosterior
+from .._lazy import attach as _attach
+
+# module -> the public names it defines (imported on first use)
+_HOMES = {
+    "bgtls": ("BGTLSPosterior",),
+    "bingham": ("Bingham", "BinghamFitWarning"),
+    "btls": ("BTLSPosterior",),
+    "normal": ("Normal", "fuse"),
+    "normal_prior_tls": ("NormalPriorTLSPosterior",),
+}
 
 __all__ = [
     "Bingham",
@@ -57,3 +62,5 @@ __all__ = [
     "BTLSPosterior",
     "NormalPriorTLSPosterior",
 ]
+
+__getattr__, __dir__ = _attach(__name__, _HOMES, __all__)

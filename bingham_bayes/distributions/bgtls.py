@@ -106,16 +106,7 @@ def _psd_sqrt(S: np.ndarray) -> np.ndarray:
     return U * np.sqrt(np.maximum(w, 0.0))
 
 
-def _check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
-    """Raise if ``t' S t = 0`` for some ``t = [theta; -1]`` (tested in unit-free scaling)."""
-    sc = _linalg.equilibrate(S)
-    w, U = np.linalg.eigh(S * sc[:, None] * sc[None, :])
-    null = w <= _linalg.NULL_RTOL * max(float(np.max(np.abs(w))), np.finfo(float).tiny)
-    if float(np.sum(U[-1, null] ** 2)) > 1e-12:
-        raise ValueError(
-            f"`{name}` vanishes on some t = [theta; -1] (t' Sigma t = 0): its null space "
-            "must lie in the regressor coordinates (an exact output makes the kernel singular)"
-        )
+_check_t_sigma = _validate.check_t_sigma  # shared with the recursive estimators
 
 
 class BGTLSPosterior(AngularForm, ExactQuadrature):

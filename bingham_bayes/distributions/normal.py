@@ -15,10 +15,10 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from statistics import NormalDist
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import linalg, special
 
 from .. import _linalg, _validate
 from . import _interface
@@ -235,6 +235,8 @@ class Normal:
 
     @functools.cached_property
     def _L_inv(self) -> np.ndarray:
+        from scipy import linalg  # on first use: keeps the package import light
+
         return linalg.solve_triangular(self._L, np.eye(self.dim), lower=True)
 
     def _quad(self, x: np.ndarray) -> np.ndarray:
@@ -331,7 +333,9 @@ class Normal:
 
     # ------------------------------------------------------------------ intervals
     def _interval_exact(self, confidence: float, *, kind: str, size, rng):
-        z = float(special.ndtri(0.5 * (1.0 + confidence)))
+        # the standard normal quantile (Wichura's AS 241, relative error ~1e-16; the
+        # standard library's, so that a summary loads no scipy.special)
+        z = NormalDist().inv_cdf(0.5 * (1.0 + confidence))
         half = z * self.std
         return self._mean - half, self._mean + half
 

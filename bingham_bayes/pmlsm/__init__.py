@@ -18,48 +18,29 @@ Modules
   measured calibration;
 - :mod:`.identify` -- :func:`identify` (a whole record) and
   :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9.
+
+The names are resolved on first use (PEP 562): ``import bingham_bayes.pmlsm`` loads no
+submodule; ``pmlsm.identify`` and ``pmlsm.validate`` are the callable modules.
 """
 
-from . import identify, validate  # callable modules: identify(...), validate(...)
-from .estimator import PMLSMRGTLS, Trajectory
-from .identify import IdentificationResult, summarize, table_7_1_prior
-from .io import read_csv, read_npz, sidecar_path, write_csv, write_npz
-from .model import (
-    CHANNELS,
-    TABLE_7_1_NOISE_COV,
-    TABLE_7_1_T_S,
-    MeasurementRecord,
-    PMLSMParams,
-    PMSMParams,
-    Truth,
-    as_noise_cov,
-    params_from_dict,
-    prbs,
-    prgs,
-    simulate,
-    state_derivative,
-)
-from .plots import plot_surrogates, plot_trajectory
-from .synthesis import (
-    EQ1_PARAMS,
-    EQ2_PARAMS,
-    FORMS,
-    THETA_NAMES,
-    RowMoments,
-    SynthesizedCovariance,
-    operating_point,
-    row_moments,
-    synthesize,
-    synthesized_covariance,
-)
-from .validate import (
-    ATO_P,
-    ValidationResult,
-    ato_coefficients,
-    ato_speed,
-    simulate_currents,
-    validation_mse,
-)
+from .._lazy import attach as _attach
+
+# module -> the public names it defines
+_HOMES = {
+    "estimator": ("PMLSMRGTLS", "Trajectory"),
+    "identify": ("IdentificationResult", "summarize", "table_7_1_prior"),
+    "io": ("read_csv", "read_npz", "sidecar_path", "write_csv", "write_npz"),
+    "model": ("CHANNELS", "TABLE_7_1_NOISE_COV", "TABLE_7_1_T_S", "MeasurementRecord",
+              "PMLSMParams", "PMSMParams", "Truth", "as_noise_cov", "params_from_dict", "prbs",
+              "prgs", "simulate", "state_derivative"),
+    "plots": ("plot_surrogates", "plot_trajectory"),
+    "synthesis": ("EQ1_PARAMS", "EQ2_PARAMS", "FORMS", "THETA_NAMES", "RowMoments",
+                  "SynthesizedCovariance", "operating_point", "row_moments", "synthesize",
+                  "synthesized_covariance"),
+    "validate": ("ATO_P", "ValidationResult", "ato_coefficients", "ato_speed",
+                 "simulate_currents", "validation_mse"),
+}  # fmt: skip
+
 
 __all__ = [
     "CHANNELS",
@@ -106,3 +87,5 @@ __all__ = [
     "plot_trajectory",
     "plot_surrogates",
 ]
+
+__getattr__, __dir__ = _attach(__name__, _HOMES, __all__)

@@ -49,7 +49,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.integrate import solve_ivp
 
 from .. import _validate
 
@@ -695,6 +694,8 @@ def _solve_ivp_run(
     params: Params, x0: np.ndarray, u: np.ndarray, T_s: float, rtol: float, atol: float
 ) -> np.ndarray:
     """solve_ivp (DOP853) over each stretch of constant voltage, sampled at ``k T_s``."""
+    from scipy.integrate import solve_ivp  # on first use: keeps the package import light
+
     n = u.shape[0]
     out = np.empty((n, 4))
     out[0] = x0

@@ -22,12 +22,17 @@ sample, vectorised, and :mod:`bingham_bayes.recursive.experiments`, the repetiti
 the thesis's section 6 experiments (Figs. 6.3-6.5, 6.8; scripts in ``papers/thesis/``).
 """
 
-from ._base import RecursiveEstimator
-from .btls import IILRTLS, LRTLS, VBRTLS
-from .exact import Trajectory, trajectory
-from .iteration import IterationResult, inverse_iteration, rayleigh_quotient_iteration
-from .rls import RLS
-from .rtls import BRGTLS, RGTLS, RTLS
+from .._lazy import attach as _attach
+
+# module -> the public names it defines (imported on first use)
+_HOMES = {
+    "_base": ("RecursiveEstimator",),
+    "btls": ("IILRTLS", "LRTLS", "VBRTLS"),
+    "exact": ("Trajectory", "trajectory"),
+    "iteration": ("IterationResult", "inverse_iteration", "rayleigh_quotient_iteration"),
+    "rls": ("RLS",),
+    "rtls": ("BRGTLS", "RGTLS", "RTLS"),
+}
 
 __all__ = [
     "RecursiveEstimator",
@@ -44,3 +49,5 @@ __all__ = [
     "Trajectory",
     "trajectory",
 ]
+
+__getattr__, __dir__ = _attach(__name__, _HOMES, __all__)

@@ -32,11 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
 
 from .. import _linalg, _validate
 from .. import tls as _tls
-from ..distributions.bgtls import _check_t_sigma
 from ..distributions.normal import Normal
 from ._base import as_bool
 
@@ -118,6 +116,8 @@ def _gram_chunks(D: np.ndarray, lam: float):
         if lam == 1.0:
             G = np.cumsum(outer, axis=0) + prev
         else:
+            from scipy import signal  # on first use: keeps the package import light
+
             G, zi = signal.lfilter([1.0], [1.0, -lam], outer, axis=0, zi=zi)
         prev = G[-1]
         G = G.reshape(-1, n, n)
@@ -218,7 +218,7 @@ def trajectory(
     D = _tls._as_data(D, min_rows=1)
     N, n = D.shape
     S = _tls._as_sigma(Sigma, n)
-    _check_t_sigma(S)
+    _validate.check_t_sigma(S)
     lam = _validate.as_forgetting(forgetting)
     forget_prior = as_bool(forget_prior, "forget_prior")
     Phi = None

@@ -28,7 +28,6 @@ from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
 from .. import tls as _tls
-from ..distributions.bgtls import _check_t_sigma
 from ..distributions.normal import Normal
 from ._base import (
     RecursiveEstimator,
@@ -60,7 +59,7 @@ def _as_noise_cov(Sigma: ArrayLike) -> np.ndarray:
     if S.shape[0] < 2:
         raise ValueError(f"`Sigma` must be at least 2 x 2 (m >= 1); got shape {S.shape}")
     S = _tls._as_sigma(S, S.shape[0])
-    _check_t_sigma(S)
+    _validate.check_t_sigma(S)
     return S
 
 
@@ -95,7 +94,7 @@ class _InverseIteration(RecursiveEstimator):
         super()._check_state(values)
         key = "state['Sigma']"
         S = _tls._as_sigma(values["Sigma"], self._m + 1, name=key)
-        _check_t_sigma(S, name=key)
+        _validate.check_t_sigma(S, name=key)
 
     def _advance(self, d: np.ndarray):
         """Return the new ``(R, P, theta, resynced)`` without committing."""
