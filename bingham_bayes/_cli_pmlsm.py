@@ -152,6 +152,7 @@ class _Identified:
     joint: object  # Normal or None
     joint_reason: str | None
     wall_s: float
+    kernel: object  # pmlsm._kernel_cache.KernelSetup
 
 
 def _surrogate_reason(res, n: int) -> str | None:
@@ -174,8 +175,12 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     (too little excitation for the noise, a flat prior the record cannot make proper) is
     raised before or after the work with a message in the command line's terms.
     """
+    from .pmlsm._kernel_cache import prepare
     from .pmlsm.identify import identify
 
+    # compile (first run of an installation, announced on stderr) or load the compiled
+    # kernel before the clock starts: us_per_sample is the identification's alone
+    kernel = prepare(announce=sys.stderr)
     kw = {"prior": prior.normal, "forgetting": forgetting, "form": form,
           "record_every": record_every}  # fmt: skip
     n = len(rec)
@@ -188,7 +193,7 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     finally:
         close()
     wall = time.perf_counter() - t0
-    return _Identified(res, res.joint, res.joint_error if joint else None, wall)
+    return _Identified(res, res.joint, res.joint_error if joint else None, wall, kernel)
 
 
 def _explain_failure(exc: ValueError, prior: _Prior) -> str:
@@ -274,6 +279,9 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         "position_unit": rec.position_unit, "noise_cov": rec.noise_cov.tolist(),
         "form": form, "forgetting": forgetting, "wall_s": ident.wall_s,
         "us_per_sample": 1e6 * ident.wall_s / max(len(rec_id), 1),
+        # apart from wall_s: compiling the kernel (first run of an installation) or
+        # importing numba and loading the compiled kernel from the disk cache
+        "compile_s": ident.kernel.compile_s, "kernel_load_s": ident.kernel.load_s,
         "algorithm": "PMLSM-RGTLS (thesis Alg. 6, corrected): exact B-GTLS MAP of each "
                      "equation's accumulated statistics, lag-aware sandwich covariance",
         "surrogates_used": {"equation_1": q1 is not None, "equation_2": q2 is not None},
