@@ -47,6 +47,7 @@ import csv
 import io
 import json
 import math
+import warnings
 import zipfile
 import zlib
 from pathlib import Path
@@ -426,6 +427,31 @@ def _build(
         raise ValueError(f"{where}: {msg}") from None
 
 
+def _plain_table(text: str, path: Path) -> tuple[list[str], np.ndarray] | None:
+    """Header names and data of a plain CSV record by numpy's C parser, or None.
+
+    None means "read it with the careful parser": a quoted header, or anything numpy
+    refuses or reads as non-finite (a short row, a text cell, a whitespace line, nan),
+    which the careful parser reports with its line and column. Both accept the same
+    plain files and give the same numbers (both round correctly); this path is about
+    twice as fast on a long record (``benchmarks/bench_pmlsm.py``).
+    """
+    end = text.find("\n")
+    if end < 0 or '"' in text[:end]:
+        return None
+    names = _parse_header(next(csv.reader([text[:end].rstrip("\r")])), path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy warns on a file without data lines
+            data = np.loadtxt(io.StringIO(text), delimiter=",", comments=None, skiprows=1,
+                              dtype=float, ndmin=2)  # fmt: skip
+    except ValueError:
+        return None
+    if data.shape[0] == 0 or data.shape[1] != len(names) or not np.isfinite(data).all():
+        return None
+    return names, data
+
+
 def read_csv(
     path: str | Path,
     *,
@@ -488,6 +514,14 @@ def read_csv(
                  "position_unit": position_unit}  # fmt: skip
     _check_metadata(meta, str(sidecar_path(path)), overrides)
     text = _decode(path.read_bytes(), path)
+    fast = _plain_table(text, path)
+    if fast is not None:
+        names, data = fast
+        cols = {name: data[:, j] for j, name in enumerate(names)}
+        return _build(
+            cols, meta, str(path), T_s=T_s, pole_pitch=pole_pitch, noise_cov=noise_cov,
+            position_unit=position_unit, meta_source=str(sidecar_path(path)),
+        )
     reader = csv.reader(io.StringIO(text, newline=""))
     try:
         try:
@@ -536,7 +570,7 @@ def read_csv(
 def write_npz(
     record: MeasurementRecord, path: str | Path, *, provenance: dict | None = None
 ) -> Path:
-    """Write a record as a compressed NPZ with its metadata (whole or not at all).
+    """Write a record as an NPZ with its metadata (whole or not at all).
 
     Parameters
     ----------
@@ -586,8 +620,31 @@ def write_npz(
     meta = np.array(json.dumps(_metadata(record, provenance)))
     with AtomicFiles() as files:
         with open(files.temp(path), "wb") as fh:
-            np.savez_compressed(fh, metadata=meta, **cols)
+            _savez(fh, {"metadata": meta, **cols})
     return path
+
+
+def _savez(fh, arrays: dict[str, np.ndarray]) -> None:
+    """``numpy.savez_compressed``, except that members deflate does not shrink are stored.
+
+    Measured signals are noise in their low bits and deflate saves ~4 % of them at the
+    cost of decompressing on every read (the bulk of reading a long record); piecewise-
+    constant or smooth columns (e.g. the true voltages) still compress. ``numpy.load``
+    reads both kinds of member.
+    """
+    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, arr in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(arr), allow_pickle=False)
+            raw = buf.getbuffer()
+            probe = bytes(raw[:_PROBE_BYTES])
+            shrinks = len(zlib.compress(probe, 1)) < 0.8 * len(probe)
+            zf.writestr(zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                        raw, compress_type=zipfile.ZIP_DEFLATED if shrinks else
+                        zipfile.ZIP_STORED)  # fmt: skip
+
+
+_PROBE_BYTES = 1 << 16  # the leading bytes of a member that decide whether to deflate it
 
 
 _NPZ_ADVICE = (
@@ -727,7 +784,7 @@ def read_npz(
                     f"{path}: array {name!r} must be 1-D real numeric; got dtype {arr.dtype}, "
                     f"shape {arr.shape}"
                 )
-            arr = arr.astype(float)
+            arr = arr.astype(float, copy=False)
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
                 raise ValueError(f"{path}: array {name!r}, index {bad[0]}: {arr[bad[0]]!r} "

@@ -21,6 +21,7 @@ from bingham_bayes.pmlsm import (
     write_csv,
     write_npz,
 )
+from bingham_bayes.pmlsm import io as pmlsm_io
 from bingham_bayes.pmlsm.io import MissingMetadataError, read_provenance
 
 T_S = 50e-6
@@ -347,7 +348,7 @@ def test_write_npz_failure_leaves_folder_unchanged(record, tmp_path, monkeypatch
                 fh.write(b"PK half")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(np, "savez_compressed", fail)
+    monkeypatch.setattr(pmlsm_io, "_savez", fail)
     with pytest.raises(OSError, match="No space left"):
         write_npz(record, path)
     assert _listing(tmp_path) == before
@@ -356,3 +357,58 @@ def test_write_npz_failure_leaves_folder_unchanged(record, tmp_path, monkeypatch
 def test_write_csv_refuses_json_name(record, tmp_path):
     with pytest.raises(ValueError, match=r"`path` must not end in .json"):
         write_csv(record, tmp_path / "x.json")
+
+
+def test_npz_members_deflate_only_where_it_shrinks(record, tmp_path):
+    """Noisy measured channels are stored (reading them is a copy, not an inflate);
+    compressible members are deflated; numpy.load reads both back exactly."""
+    import zipfile
+
+    path = write_npz(record, tmp_path / "run.npz")
+    kinds = {i.filename: i.compress_type for i in zipfile.ZipFile(path).infolist()}
+    assert kinds["metadata.npy"] == zipfile.ZIP_DEFLATED
+    assert all(kinds[f"{c}.npy"] == zipfile.ZIP_STORED for c in ("i_d", "i_q", "l"))
+    with np.load(path) as z:
+        for c in ("i_d", "i_q", "u_d", "u_q", "l"):
+            np.testing.assert_array_equal(z[c], getattr(record, c))
+    # a constant column deflates
+    const = tmp_path / "const.npz"
+    with open(const, "wb") as fh:
+        pmlsm_io._savez(fh, {"x": np.zeros(100_000), "y": np.random.default_rng(0).random(9000)})
+    kinds = {i.filename: i.compress_type for i in zipfile.ZipFile(const).infolist()}
+    assert kinds == {"x.npy": zipfile.ZIP_DEFLATED, "y.npy": zipfile.ZIP_STORED}
+
+
+_SMALL = [[1, 2, 3, 4, 5], [6, 7, 8, 9, 10.0]]
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n\n6,7,8,9,10\n", _SMALL),  # blank line: skipped
+    ("i_d,i_q,u_d,u_q,l\r\n1,2,3,4,5\r\n6,7,8,9,10\r\n", _SMALL),
+    ("i_d,i_q,u_d,u_q,l\n 1 , 2,3,4,5\n6,7,8,9,1e1\n", _SMALL),
+    ('"i_d","i_q",u_d,u_q,l\n1,2,3,4,5\n6,7,8,9,10\n', _SMALL),  # quoted header: careful
+    ('i_d,i_q,u_d,u_q,l\n"1",2,3,4,5\n6,7,8,9,10\n', _SMALL),  # quoted cell: careful
+    ("i_d,i_q,u_d,u_q,l\n1,2,3,4,5\n   \n6,7,8,9,10\n", _SMALL),  # whitespace line
+])
+def test_csv_fast_and_careful_parsers_agree(text, expected, tmp_path, monkeypatch):
+    """numpy's parser (plain files) and the csv-module parser give identical records."""
+    path = tmp_path / "r.csv"
+    path.write_bytes(text.encode())
+    kw = {"T_s": 5e-5, "pole_pitch": 30.0, "noise_cov": TABLE_7_1_NOISE_COV}
+    fast = read_csv(path, **kw)
+    monkeypatch.setattr(pmlsm_io, "_plain_table", lambda text, path: None)
+    careful = read_csv(path, **kw)
+    np.testing.assert_array_equal(fast.signals(), expected)
+    np.testing.assert_array_equal(careful.signals(), expected)
+
+
+def test_csv_fast_path_reads_a_written_record_exactly(record, tmp_path, monkeypatch):
+    path = tmp_path / "run.csv"
+    write_csv(record, path)
+    assert pmlsm_io._plain_table(path.read_text(), path) is not None  # the fast path ran
+    fast = read_csv(path)
+    monkeypatch.setattr(pmlsm_io, "_plain_table", lambda text, path: None)
+    careful = read_csv(path)
+    np.testing.assert_array_equal(fast.signals(), record.signals())
+    np.testing.assert_array_equal(careful.signals(), fast.signals())
+    np.testing.assert_array_equal(fast.truth.v, careful.truth.v)
