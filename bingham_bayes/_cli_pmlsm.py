@@ -175,9 +175,15 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     (too little excitation for the noise, a flat prior the record cannot make proper) is
     raised before or after the work with a message in the command line's terms.
     """
-    from .pmlsm._kernel_cache import prepare
+    from .pmlsm._kernel_cache import is_cached, prepare
     from .pmlsm.identify import identify
+    from .pmlsm.synthesis import record_covariances
 
+    if not is_cached():  # the record's refusals come before a compilation of tens of s
+        try:
+            record_covariances(rec.noise_cov, rec, form=form)
+        except ValueError as exc:
+            raise CLIError(f"{source}: {_explain_failure(exc, prior)}") from None
     # compile (first run of an installation, announced on stderr) or load the compiled
     # kernel before the clock starts: us_per_sample is the identification's alone
     kernel = prepare(announce=sys.stderr)
