@@ -68,3 +68,29 @@ def test_prepare_reports_a_cache_load_without_a_message():
     setup = _kernel_cache.prepare(announce=stream)
     assert not setup.compiled and setup.compile_s == 0.0 and setup.load_s == setup.seconds
     assert stream.getvalue() == ""
+
+
+def test_a_refused_record_is_refused_before_the_compilation(tmp_path):
+    """Bad input is refused before long work: no compilation for a record too weakly
+    excited for the stated noise (zero voltages, ten times the noise it was made with)."""
+    import numpy as np
+
+    from bingham_bayes import pmlsm
+
+    rec = pmlsm.simulate(pmlsm.PMLSMParams.table_7_1(), np.zeros((300, 2)),
+                         T_s=pmlsm.TABLE_7_1_T_S, noise_cov=pmlsm.TABLE_7_1_NOISE_COV,
+                         rng=0)  # fmt: skip
+    path = pmlsm.write_npz(rec, tmp_path / "flat.npz")
+    cache = tmp_path / "numba-cache"
+    cache.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "bingham_bayes", "pmlsm", "identify", str(path), "--output",
+         str(tmp_path / "out"), "--no-plots", "--no-validate", "--no-progress",
+         "--noise-cov", *(repr(float(x)) for x in (10 * pmlsm.TABLE_7_1_NOISE_COV).ravel())],
+        capture_output=True, text=True, env=_env(cache), timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "compiling" not in proc.stderr
+    assert "flat.npz" in proc.stderr and "excitation is too low" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not any(cache.rglob("*.nbi"))  # nothing was compiled
