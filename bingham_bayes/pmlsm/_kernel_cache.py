@@ -2,9 +2,10 @@
 
 The numba kernel (:mod:`._kernel`) is compiled on its first use in an installation and
 its machine code cached on disk (next to the package, or in numba's user cache folder
-for a read-only installation); later runs load it in a fraction of a second. The first
-compilation takes tens of seconds (20-80 s measured on the machines the benchmarks
-ran on), which a user would otherwise see as a progress bar stuck at 0 %.
+for a read-only installation); later runs load it in well under a second. The first
+compilation takes tens of seconds (24 s on an idle core of the benchmark machine, up to
+two minutes when it is shared; ``python benchmarks/bench_pmlsm.py`` reports it), which
+a user would otherwise see as a progress bar stuck at 0 %.
 
 :func:`prepare` tells the two apart before any work, says so on a stream when it is
 going to compile, and runs the kernel once on a few synthetic samples so that the
