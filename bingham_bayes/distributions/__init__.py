@@ -48,14 +48,19 @@ raises ``EIVUnavailableError`` (``_interface`` module notes).
 a factor: ``from_data(..., noise_scale="unknown")`` (:mod:`.noise_scale`, :mod:`.inverse_gamma`).
 """
 
-from ._fit_check import FitCheck, NoiseModelWarning
-from .bgtls import BGTLSPosterior
-from .bingham import Bingham, BinghamFitWarning
-from .btls import BTLSPosterior
-from .inverse_gamma import InverseGamma
-from .noise_scale import UnknownScalePosterior
-from .normal import Normal, fuse
-from .normal_prior_tls import NormalPriorTLSPosterior
+from .._lazy import attach as _attach
+
+# module -> the public names it defines (imported on first use)
+_HOMES = {
+    "bgtls": ("BGTLSPosterior",),
+    "bingham": ("Bingham", "BinghamFitWarning"),
+    "btls": ("BTLSPosterior",),
+    "_fit_check": ("FitCheck", "NoiseModelWarning"),
+    "inverse_gamma": ("InverseGamma",),
+    "noise_scale": ("UnknownScalePosterior",),
+    "normal": ("Normal", "fuse"),
+    "normal_prior_tls": ("NormalPriorTLSPosterior",),
+}
 
 __all__ = [
     "Bingham",
@@ -70,3 +75,5 @@ __all__ = [
     "InverseGamma",
     "UnknownScalePosterior",
 ]
+
+__getattr__, __dir__ = _attach(__name__, _HOMES, __all__)

@@ -49,7 +49,6 @@ from ..tls import (
 )
 from . import _bgtls_input, _eiv, _fit_check, _interface
 from ._bgtls_angular import AngularForm
-from ._bgtls_input import check_t_sigma as _check_t_sigma
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
 from ._rows_kernel import rows_kernel
@@ -105,6 +104,9 @@ def conjugate_prior(samples: ArrayLike, *, weights: ArrayLike | None = None) -> 
 def _psd_sqrt(S: np.ndarray) -> np.ndarray:
     w, U = np.linalg.eigh(S)
     return U * np.sqrt(np.maximum(w, 0.0))
+
+
+_check_t_sigma = _validate.check_t_sigma  # shared with the recursive estimators
 
 
 class BGTLSPosterior(AngularForm, ExactQuadrature):

@@ -575,7 +575,7 @@ class ScatterPosterior:
         as_scatter_prior(scatter_prior)  # before the work
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
         if kind == "common":
-            _bgtls_input.check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
+            _validate.check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
             S = np.broadcast_to(S, (N, n, n)).copy()
         if intercept:
             Dm = _bgtls_input.with_intercept_rows(Dm)
