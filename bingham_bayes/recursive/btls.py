@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import special
 
 from .. import _linalg, _validate
+from ..distributions._vb1d import VBConvergenceWarning
 from ..distributions.normal import Normal
 from ._base import (
     RecursiveEstimator,
@@ -109,6 +111,10 @@ def _damped_factor(H: np.ndarray, damp: float, iota: float, hi: float):
             if damp >= hi:
                 return None, hi
             damp = min(damp * iota, hi)
+
+
+#: Consecutive samples without a VBRTLS step (non-convex ELBO) before it warns.
+_STALL_WARN = 10
 
 
 def _converged(J: float, J_new: float, step: np.ndarray, z: np.ndarray) -> bool:
@@ -768,6 +774,7 @@ class VBRTLS(RecursiveEstimator):
         self._cov = prior.cov
         self._n = 0
         self._n_accepted = 0
+        self._stalled = 0  # consecutive samples without a step (a warning only, not state)
 
     def _negative_elbo(self, z: np.ndarray, Omega: np.ndarray):
         """``(J, g, H)`` of ``-ELBO`` at ``z = [mu; vech cov]``, or ``None`` if cov is not PD."""
@@ -799,10 +806,21 @@ class VBRTLS(RecursiveEstimator):
         J, g, H = self._negative_elbo(z, Omega)
         damp, accepted = self._damping, 0
         hi = self._damping_max
+        eye = np.eye(z.shape[0])
+        indefinite = False
         for _ in range(self._i_max):
-            Lc, damp = _damped_factor(H, damp, self._iota, hi)
-            if Lc is None:
-                break  # H + damping_max I is not positive definite: no step exists
+            # Unlike LRTLS, a trial where H + damping I is not positive definite makes no
+            # step (the damping is raised for the next): a damped step into a non-convex
+            # region of the negative ELBO of a broad prior can settle far from the batch
+            # fixed point (measured: -39.3 against 1.47 for the example below).
+            try:
+                Lc = np.linalg.cholesky(H + damp * eye)
+            except np.linalg.LinAlgError:
+                indefinite = True
+                if damp >= hi:
+                    break
+                damp = min(damp * self._iota, hi)
+                continue
             step = np.linalg.solve(Lc.T, np.linalg.solve(Lc, g))
             z_hat = z - step
             trial = self._negative_elbo(z_hat, Omega) if np.isfinite(z_hat).all() else None
@@ -825,6 +843,19 @@ class VBRTLS(RecursiveEstimator):
         self._Omega, self._theta, self._cov, self._damping = Omega, z[:m].copy(), cov, damp
         self._n += 1
         self._n_accepted += accepted
+        # a run of samples with no step because the ELBO is not convex at the mean: say so
+        stalled = getattr(self, "_stalled", 0)  # (a restored state starts at 0)
+        self._stalled = stalled + 1 if (accepted == 0 and indefinite) else 0
+        if self._stalled == _STALL_WARN:
+            warnings.warn(
+                f"VBRTLS has made no step for {_STALL_WARN} samples: the negative ELBO is not "
+                f"convex at the current mean {np.array2string(self._theta, precision=4)} "
+                "(a prior mean far from the data), so the estimate stays there until the "
+                "damping has grown (about log2(needed / damping0) samples). Give a prior "
+                "mean nearer the data (e.g. a TLS estimate), a larger `damping0`, or use LRTLS",
+                VBConvergenceWarning,
+                stacklevel=4,
+            )
 
     @property
     def Omega(self) -> np.ndarray:  # noqa: N802

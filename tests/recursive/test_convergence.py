@@ -287,14 +287,21 @@ def test_lrtls_large_i_max_stops_at_the_mode():
     assert est.state_dict()["n_accepted"] < 100 * len(D)
 
 
-def test_vbrtls_leaves_a_far_prior_mean_and_stops_at_the_fixed_point():
+def test_vbrtls_says_when_it_stays_at_a_far_prior_mean():
+    # VBRTLS makes no step where the negative ELBO is not convex at the mean (a damped step
+    # there settled at -39.3 against the batch 1.47 in the class's example); the stall,
+    # silent before, is named after 10 samples
+    from bingham_bayes import VBConvergenceWarning
+
+    D = simulate_eiv([2.0], 40, Sigma=0.01, rng=0)
+    est = VBRTLS([0.0], [[1.0]], noise_var=0.01)
+    with pytest.warns(VBConvergenceWarning, match="no step for 10 samples"):
+        est.update_many(D[:12])
+
+
+def test_vbrtls_large_i_max_stops_at_the_fixed_point():
     D = simulate_eiv([2.0], 40, Sigma=0.01, rng=0)
     vb = NormalPriorTLSPosterior.from_data(D, 0.01, [0.0], [[1.0]]).vb()
-    est = VBRTLS([0.0], [[1.0]], noise_var=0.01)
-    est.update(D[0])
-    assert est.state_dict()["n_accepted"] == 1
-    est.update_many(D[1:])
-    assert abs(est.estimate[0] - vb.mean[0]) < 0.05 * vb.std[0]
     full = VBRTLS([0.0], [[1.0]], noise_var=0.01, i_max=10**9).update_many(D)
     q = full.posterior
     assert abs(q.mean[0] - vb.mean[0]) < 1e-6 * vb.std[0]
