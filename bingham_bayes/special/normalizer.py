@@ -21,11 +21,14 @@ Methods and accuracy (absolute error of :math:`\log c`, measured against mpmath 
     ``1e-12 + 1e-15 |log c|`` (the second term is the round-off of adding up a large
     ``log c``), verified for every d <= 1000 and eigenvalue spreads from 0 to 1e8:
     the uniform distribution for each d = 2..1000, two- and three-level spectra
-    against Kummer-function closed forms, random spectra against a 90-digit inversion.
-    Largest errors measured: 2e-13 for d <= 50, 4.3e-13 for d <= 100; beyond, the
-    round-off term dominates (1.8e-12 at d = 1000, where ``|log c|`` ~ 1e4). Spectra outside
-    the range (nearly uniform beyond d = 1570) raise ``ValueError``; concentrated
-    spectra of any d stay in range. Repeated eigenvalues need no special treatment.
+    against Kummer-function closed forms, random spectra against a 90-digit inversion,
+    and one eigenvalue apart from d - 1 equal ones (``1F1(1/2; d/2; kappa)``) for
+    d = 60, 67, ..., 200 and 200 kappa in (0, 2d] each: largest error 0.41 of the bound,
+    gradient 1.7e-13. Largest errors measured: 2e-13 for d <= 50, 4.3e-13 for
+    d <= 100; beyond, the round-off term dominates (1.8e-12 at d = 1000, where
+    ``|log c|`` ~ 1e4). Spectra outside the range (nearly uniform beyond d = 1570)
+    raise ``ValueError``; concentrated spectra of any d stay in range. Repeated
+    eigenvalues need no special treatment.
 ``saddlepoint1``, ``saddlepoint2``, ``saddlepoint3``
     Kume & Wood's (2005) first, second and third order saddle-point approximations.
     Fast, approximate; bounds of their error are documented in
@@ -70,6 +73,21 @@ two of which are known in closed form before any node is evaluated:
   :math:`K(x) = x - \tfrac12\sum_i \log(1 + x/\lambda'_i)`; round-off grows with it, so
   the scale must stay small when one direction dominates (:math:`K(x) \approx x`).
 - discretisation: decays geometrically in ``N`` at a rate that falls as ``rho`` grows.
+
+- the phase rule: the node rule below assumes an integrand that turns slowly between
+  nodes. When many eigenvalues are equal and their branch point lies near the ends of
+  the contour (one eigenvalue apart from d - 1 equal ones, kappa about 0.6-0.9 d, for
+  d >= 60), :math:`\log(e^z F(z))` turns by more than 7 radians between neighbouring
+  nodes where the integrand still matters (above the truncation target), and the
+  discretisation error reached 2e-10 at d = 200. The change between nodes,
+  :math:`|\rho\tau'(\theta) K'(z)|\,2\pi/N`, :math:`K'(z) = 1 - \sum_i 1/(2(\lambda'_i
+  + z))`, comes with the sums at no extra pass; where it exceeds 7 the row is summed
+  again with proportionally more nodes (up to 600).
+- round-off: each term carries an absolute phase error of about
+  :math:`\epsilon(2|\mathrm{Im}\,z| + 1)`; where the sum of :math:`|g_k|` times that,
+  relative to the result, exceeds 2e-13 (large ``d`` with the scale raised by the
+  truncation target: 1.7e-12 at d = 200, kappa = 189), the row is summed again in
+  ``numpy.longdouble`` (64-bit mantissa on x86-64; elsewhere no gain).
 
 So for each eigenvalue vector ``rho`` is the largest scale with :math:`K(x) \le 2.5` or,
 if the ends then exceed :math:`e^{-36}`, the smallest scale that meets that truncation
@@ -136,6 +154,14 @@ _TAU_END = complex(
     _TALBOT_A * math.pi / math.tan(_TALBOT_B * math.pi) + _TALBOT_C, _TALBOT_D * math.pi
 )
 _TAU_CROSS = _TALBOT_A / _TALBOT_B + _TALBOT_C
+#: Phase rule: ``log(e^z F(z))`` may change by at most this much between neighbouring nodes
+#: where the integrand is above the truncation target, else the node count grows in
+#: proportion (multiples of ``_PHASE_ROUND``, at most ``_PHASE_PASSES`` re-evaluations and
+#: ``_NODES_MAX`` nodes, else the row is refused).
+_PHASE_MAX, _PHASE_ROUND, _PHASE_PASSES, _NODES_MAX = 7.0, 4, 8, 600
+#: Round-off budget: rows whose bound of the relative round-off of the sum exceeds it are
+#: summed again in extended precision (``numpy.longdouble``).
+_ROUNDOFF_MAX = 2e-13
 
 
 def _node_count(rho: np.ndarray) -> np.ndarray:
@@ -394,23 +420,52 @@ def _contour_terms(lp: np.ndarray, order: int):
         )
     rho, nodes, ok = _contour_scale(lp)
     _check_scale(ok, lp)
-    d = lp.shape[-1]
     if nodes.ndim == 0 or np.all(nodes == nodes.flat[0]):
-        return _contour_sums(lp, rho, int(nodes.flat[0]), order)
-    # rows with different node counts: evaluate each group
-    flat_lp, flat_rho, flat_n = lp.reshape(-1, d), rho.ravel(), nodes.ravel()
+        out = _contour_sums(lp, rho, int(nodes.flat[0]), order)
+        if not np.any(out[3] > _PHASE_MAX) and not np.any(out[4] > _ROUNDOFF_MAX):
+            return out[:3]  # the usual case: one contour for every row
+    d = lp.shape[-1]
+    shape = lp.shape[:-1]
+    flat_lp, flat_rho, flat_n = lp.reshape(-1, d), rho.ravel(), nodes.ravel().copy()
     f = np.empty(flat_rho.shape)
     fi = np.empty(flat_lp.shape) if order >= 1 else None
     fij = np.empty(flat_lp.shape + (d,)) if order >= 2 else None
-    for n in np.unique(flat_n):
-        rows = flat_n == n
-        out = _contour_sums(flat_lp[rows], flat_rho[rows], int(n), order)
+    todo = np.ones(flat_rho.shape, dtype=bool)
+    precise = np.zeros(flat_rho.shape, dtype=bool)
+    for _ in range(_PHASE_PASSES):
+        # rows with different node counts: evaluate each group
+        for n in np.unique(flat_n[todo]):
+            rows = todo & (flat_n == n)
+            out = _contour_sums(flat_lp[rows], flat_rho[rows], int(n), order)
+            f[rows] = out[0]
+            if order >= 1:
+                fi[rows] = out[1]
+            if order >= 2:
+                fij[rows] = out[2]
+            # the phase rule (module notes): more nodes where the integrand turns fast
+            grow = out[3] > _PHASE_MAX
+            need = np.maximum(
+                n + _PHASE_ROUND, _PHASE_ROUND * np.ceil(n * out[3] / (_PHASE_MAX * _PHASE_ROUND))
+            )
+            idx = np.flatnonzero(rows)
+            flat_n[idx[grow]] = need[grow].astype(int)
+            todo[idx[~grow]] = False
+            precise[idx] = out[4] > _ROUNDOFF_MAX
+        if not np.any(todo):
+            break
+        if np.any(flat_n[todo] > _NODES_MAX):
+            break
+    if np.any(todo):
+        _check_scale(~todo.reshape(shape), lp)
+    # rows whose round-off bound exceeds the budget: again in extended precision
+    for n in np.unique(flat_n[precise]):
+        rows = precise & (flat_n == n)
+        out = _contour_sums(flat_lp[rows], flat_rho[rows], int(n), order, precise=True)
         f[rows] = out[0]
         if order >= 1:
             fi[rows] = out[1]
         if order >= 2:
             fij[rows] = out[2]
-    shape = lp.shape[:-1]
     return (
         f.reshape(shape),
         None if fi is None else fi.reshape(lp.shape),
@@ -418,30 +473,54 @@ def _contour_terms(lp: np.ndarray, order: int):
     )
 
 
-def _contour_sums(lp: np.ndarray, rho: np.ndarray, n: int, order: int):
-    """Compute the sums of :func:`_contour_terms` on the ``n``-node contour of scale ``rho``."""
+def _contour_sums(lp: np.ndarray, rho: np.ndarray, n: int, order: int, precise: bool = False):
+    """Compute the sums of :func:`_contour_terms` on the ``n``-node contour of scale ``rho``.
+
+    The fourth output is the phase step of each row: the largest change of
+    ``log(e^z F(z))`` between neighbouring nodes, over the nodes where the integrand
+    exceeds the truncation target; the fifth a bound of the round-off of ``f`` relative to
+    ``f`` (module notes). ``precise=True`` evaluates the integrand in extended precision
+    (``numpy.longdouble``, 64-bit mantissa on x86; the same as double elsewhere).
+    """
     tau, dtau = _talbot_shape(n)
     rho = rho[..., None]  # (..., 1)
+    if precise:
+        tau, dtau = tau.astype(np.clongdouble), dtau.astype(np.clongdouble)
+        rho, lp = rho.astype(np.longdouble), lp.astype(np.longdouble)
     z = rho * tau  # (..., K)
     lpk = lp[..., None, :]  # (..., 1, d)
     zk = z[..., :, None]  # (..., K, 1)
     zl = zk / lpk  # (..., K, d)
+    inv = 1.0 / (lpk + zk)  # (..., K, d)
     # e^z and F(z) in one exponential: neither factor can overflow alone
-    g = (rho * dtau) * np.exp(z - 0.5 * np.log1p(zl).sum(axis=-1))  # (..., K)
+    logg = z - 0.5 * np.log1p(zl).sum(axis=-1)  # (..., K)
+    g = (rho * dtau) * np.exp(logg)  # (..., K)
+    # d log(e^z F(z)) / d theta = rho tau'(theta) K'(z), K'(z) = 1 - sum 1/(2 (lp + z))
+    slope = np.abs((rho * dtau) * (1.0 - 0.5 * inv.sum(axis=-1))) * np.pi
+    phase = np.max(np.where(logg.real > _TRUNCATION_LOG, slope, 0.0), axis=-1)
     f = np.imag(g.sum(axis=-1))
+    # each term carries an absolute phase error of about eps (2 |Im z| + 1): the sum of
+    # |g| times that, relative to f, bounds the round-off of f
+    eps = np.finfo(np.float64).eps
+    spread = np.abs(g) * (2.0 * np.abs(z.imag) + 1.0)
+    roundoff = eps * spread.sum(axis=-1) / np.abs(f)
+    if precise:
+        g, zl, inv, lpk, zk = (np.asarray(a) for a in (g, zl, inv, lpk, zk))
+        f = f.astype(np.float64)
+        phase, roundoff = phase.astype(np.float64), roundoff.astype(np.float64) * 0.0
     if order == 0:
-        return f, None, None
-    h = zl / (2.0 * (lpk + zk))  # (..., K, d)
-    fi = np.imag(np.einsum("...k,...ki->...i", g, h))
+        return f, None, None, phase, roundoff
+    h = 0.5 * zl * inv  # (..., K, d)
+    fi = np.imag(np.einsum("...k,...ki->...i", g, h)).astype(np.float64)
     if order == 1:
-        return f, fi, None
+        return f, fi, None, phase, roundoff
     dh = -zl * (2.0 * lpk + zk) / (2.0 * lpk * (lpk + zk) ** 2)
     fij = np.einsum("...k,...ki,...kj->...ij", g, h, h)
     diag = np.einsum("...k,...ki->...i", g, dh)
-    fij = np.imag(fij)
+    fij = np.imag(fij).astype(np.float64)
     idx = np.arange(lp.shape[-1])
-    fij[..., idx, idx] += np.imag(diag)
-    return f, fi, fij
+    fij[..., idx, idx] += np.imag(diag).astype(np.float64)
+    return f, fi, fij, phase, roundoff
 
 
 def log_normalizer_contour(lam: ArrayLike) -> np.ndarray | float:

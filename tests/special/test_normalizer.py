@@ -616,3 +616,53 @@ def test_contour_beyond_its_spread_is_refused():
         nz.log_normalizer(np.array([-1e200, -1.0, 0.0]))
     with pytest.raises(ValueError, match="exceeds"):
         nz.grad_log_normalizer(np.array([-1e200, -1.0, 0.0]))
+
+
+# ----------------------------------------------- one eigenvalue apart, high d
+
+@_hp
+def ref_one_apart(d, kappa):
+    """lam = (kappa, 0, ..., 0): c = |S^(d-1)| 1F1(1/2; d/2; kappa), and d log c / d kappa
+    = E[x_1^2] = (1/d) 1F1(3/2; d/2 + 1; kappa) / 1F1(1/2; d/2; kappa)."""
+    k = mp.mpf(kappa)
+    f = mp.hyp1f1(mp.mpf(1) / 2, mp.mpf(d) / 2, k)
+    g = mp.hyp1f1(mp.mpf(3) / 2, mp.mpf(d) / 2 + 1, k) / (d * f)
+    return float(_mp_log_area(d) + mp.log(f)), float(g)
+
+
+# the heavy branch point of the d - 1 equal eigenvalues sits near the end of the contour
+# for kappa about 0.6-0.9 d: the phase rule adds nodes there (module notes); and at
+# kappa ~ d the sum needs extended precision. The default run takes every seventh
+# kappa of a 0.02 d grid; the full grid runs as `slow`.
+_APART_GRID = [
+    (d, kappa) for d in (60, 100, 150, 200) for kappa in np.linspace(0.02 * d, 2 * d, 100)
+]
+ONE_APART = [
+    (200, 128.49372384937237),  # the reported point
+    (100, 77.82),
+    *_APART_GRID[::7],
+    *[pytest.param(d, k, marks=pytest.mark.slow) for i, (d, k) in enumerate(_APART_GRID) if i % 7],
+]
+
+
+@pytest.mark.parametrize("d,kappa", ONE_APART)
+def test_one_eigenvalue_apart_vs_kummer(d, kappa):
+    lam = np.r_[kappa, np.zeros(d - 1)]
+    ref, gref = ref_one_apart(d, kappa)
+    assert abs(nz.log_normalizer_contour(lam) - ref) < _tol(ref)
+    g = nz.grad_log_normalizer(lam)
+    assert abs(g[0] - gref) < _tol(ref)
+    assert abs(g.sum() - 1.0) < _tol(ref)  # the gradient's documented accuracy
+
+
+def test_one_eigenvalue_apart_batched_equals_rows():
+    # the phase rule and the extended-precision pass act per row inside a batch
+    lam = np.zeros((3, 200))
+    lam[0, 0], lam[1, 0], lam[2, 0] = 128.49372384937237, 188.95, 3.0
+    batch = nz.log_normalizer_contour(lam)
+    each = [nz.log_normalizer_contour(row) for row in lam]
+    # |log c| ~ 240: batched and single-row sums round differently at 1e-15 |log c|
+    np.testing.assert_allclose(batch, each, rtol=2e-15, atol=1e-13)
+    np.testing.assert_allclose(
+        nz.grad_log_normalizer(lam), [nz.grad_log_normalizer(r) for r in lam], rtol=0, atol=1e-13
+    )
