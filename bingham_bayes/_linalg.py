@@ -390,10 +390,42 @@ def cholesky_inverse(P: np.ndarray) -> np.ndarray:
     numpy.linalg.LinAlgError
         If ``P`` is not positive definite.
     """
-    L = np.linalg.cholesky(P)
-    Li = np.linalg.solve(L, np.eye(P.shape[0]))
+    d = np.diagonal(P)
+    if not np.all(d > 0):
+        raise np.linalg.LinAlgError("matrix is not positive definite (a diagonal entry <= 0)")
+    # factor the equilibrated matrix (unit diagonal): the inverse does not depend on the
+    # units of the coordinates, P^-1 = c (c P c)^-1 c with c = diag(P)^-1/2
+    c = 1.0 / np.sqrt(d)
+    L = np.linalg.cholesky(P * c[:, None] * c[None, :])
+    Li = np.linalg.solve(L, np.eye(P.shape[0])) * c[None, :]
     out = Li.T @ Li
     return 0.5 * (out + out.T)
+
+
+def relative_min_eig(P: np.ndarray) -> float:
+    """Smallest eigenvalue of ``P`` equilibrated to a unit diagonal.
+
+    ``-inf`` if a diagonal entry is not positive. A scale-free positive-definiteness
+    measure: it does not change when a coordinate is multiplied by a constant (a change
+    of units), unlike the ratio of raw eigenvalues.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, n)
+        Symmetric matrix.
+
+    Returns
+    -------
+    float
+        The smallest eigenvalue of ``c P c``, ``c = diag(P)^-1/2``; in ``(0, 1]`` for a
+        positive-definite ``P``.
+    """
+    d = np.diagonal(P)
+    if not np.all(d > 0):
+        return float("-inf")
+    c = 1.0 / np.sqrt(d)
+    Q = P * c[:, None] * c[None, :]
+    return float(np.linalg.eigvalsh(0.5 * (Q + Q.T))[0])
 
 
 def ratio_derivatives(
@@ -436,16 +468,20 @@ def ratio_derivatives(
     precision is :math:`-\nabla^2 f`.
     """
     t = extend(theta)
+    # f is homogeneous of degree -1 in S: rescale S by a power of two (exact) so that b,
+    # b^2 and b^3 neither under- nor overflow whatever the units of the variances
+    k = pow2_exponent(S)
+    S = np.ldexp(S, k)
     At = np.einsum("...ij,...j->...i", A, t)
     St = np.einsum("...ij,...j->...i", S, t)
     a = np.einsum("...i,...i->...", t, At)
     b = np.einsum("...i,...i->...", t, St)
-    f = a / b
+    f = np.ldexp(a / b, k)
     if order == 0:
         return (f,)
     gA = At[..., :-1]
     gS = St[..., :-1]
-    grad = 2.0 * gA / b[..., None] - 2.0 * (a / b**2)[..., None] * gS
+    grad = np.ldexp(2.0 * gA / b[..., None] - 2.0 * (a / b**2)[..., None] * gS, k)
     if order == 1:
         return f, grad
     A11 = A[..., :-1, :-1]
@@ -459,7 +495,7 @@ def ratio_derivatives(
         + 8.0 * a_ * gS[..., :, None] * gS[..., None, :] / b_**3
         - 2.0 * a_ * S11 / b_**2
     )
-    return f, grad, hess
+    return f, grad, np.ldexp(hess, k)
 
 
 def rows_ratio_derivatives(

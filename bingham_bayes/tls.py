@@ -538,11 +538,9 @@ def gtls(
         S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S, axis1=1, axis2=2)))
         return _gtls_rows(Ds, S, ws, X, rtol=rtol)
     S = _as_sigma(S_raw, n)
-    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     if method == "eig":
-        col_sq = np.einsum("ij,ij->j", X, X)
-        S = _drop_negligible_variances(S, col_sq, np.diagonal(S_raw))
-        return _gtls_data(X, S, rtol=rtol, col_sq=col_sq)
+        return _gtls_common(X, S, rtol=rtol)
+    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     # Gleser: TLS of the equilibrated, whitened data
     sc = 1.0 / np.sqrt(np.maximum(np.diagonal(S), np.finfo(float).tiny))
     try:
@@ -637,8 +635,27 @@ def _gtls_data(
     return _theta_from_t(res.vector, "GTLS", last_ratio=res.last_scaled)
 
 
+def _gtls_common(X: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
+    """GTLS of the (weighted, rescaled) data ``X`` for one validated covariance ``S``.
+
+    ``X`` may also be any square-root factor with the same ``X' X`` (e.g. the triangular
+    factor a posterior keeps): the answer depends on ``X' X`` only.
+    """
+    raw_diag = np.diagonal(S).copy()
+    S = np.ldexp(S, _linalg.pow2_exponent(raw_diag))
+    col_sq = np.einsum("ij,ij->j", X, X)
+    S = _drop_negligible_variances(S, col_sq, raw_diag)
+    return _gtls_data(X, S, rtol=rtol, col_sq=col_sq)
+
+
 def _gtls_eig(C: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
-    """GTLS from the Gram matrix ``C`` (for callers that hold no data)."""
+    """GTLS from the Gram matrix ``C`` (for callers that hold no data).
+
+    ``S`` is first rescaled by a power of two (exact), as :func:`gtls` does: the
+    equilibration of the pencil mixes noise variances with data norms, so its existence
+    test must not depend on the overall scale of ``S``.
+    """
+    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     try:
         res = _linalg.min_generalized_eig(C, S)
     except np.linalg.LinAlgError:

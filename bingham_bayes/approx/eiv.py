@@ -212,7 +212,7 @@ def _k_matrix(t: np.ndarray, S: np.ndarray) -> np.ndarray:
     St = S @ t
     s = float(t @ St)
     g = St[:-1]
-    return (S[:-1, :-1] - np.outer(g, g) / s) / s
+    return (S[:-1, :-1] - np.outer(g / s, g)) / s  # g / s first: no underflow at tiny S
 
 
 def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
@@ -240,6 +240,7 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
     ValueError
         For a ``theta`` of the wrong shape or non-finite.
     """
+    h_inv = None
     if not isinstance(posterior, _POSTERIORS):
         raise TypeError(
             "`posterior` must be a BGTLSPosterior, BTLSPosterior or NormalPriorTLSPosterior; "
@@ -261,6 +262,8 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
         else:
             H = -_linalg.ratio_derivatives(th, posterior.Omega, posterior.Sigma, order=2)[2]
             C = n * _k_matrix(t, posterior.Sigma)
+            # H^-1 from the data's triangular factor (units-free; see _curvature_inverse)
+            h_inv = posterior._curvature_inverse(th)
     else:
         H = -_linalg.ratio_derivatives(th, posterior.Omega, np.eye(m + 1), order=2)[2]
         r = 1.0 + float(th @ th)
@@ -271,15 +274,18 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
         "C": 0.5 * (C + C.T),
         "prior": prior,
         "n_rows": n,
+        "_H_inv": h_inv,
     }
 
 
-def _check_pd(H: np.ndarray, what: str, theta: np.ndarray) -> None:
-    ev = np.linalg.eigvalsh(H)
-    if not ev[0] > 1e-12 * max(abs(ev[-1]), np.finfo(float).tiny):
+def _check_pd(H: np.ndarray, what: str, theta: np.ndarray, h_inv=None) -> None:
+    # unit-free: H equilibrated to a unit diagonal (or its factored form's middle matrix)
+    ev = _linalg.relative_min_eig(H) if h_inv is None else h_inv[1]
+    if not ev > 1e-12:
         raise EIVUnavailableError(
             f"the {what} at theta = {np.array2string(theta, precision=4)} is not positive "
-            f"definite (smallest eigenvalue {ev[0]:.3g}): the likelihood does not determine "
+            f"definite (smallest eigenvalue {ev:.3g} of H scaled to a unit diagonal): the "
+            "likelihood does not determine "
             "theta in some direction there, so no EIV (sandwich) covariance exists"
         )
 
@@ -289,8 +295,9 @@ def _fused(terms: dict) -> tuple[np.ndarray, np.ndarray]:
     th, H, C, prior = terms["theta"], terms["H"], terms["C"], terms["prior"]
     B = H + C
     if prior is None:
-        _check_pd(H, "likelihood curvature H (Laplace precision)", th)
-        Hi = _linalg.cholesky_inverse(H)
+        h_inv = terms.get("_H_inv")
+        _check_pd(H, "likelihood curvature H (Laplace precision)", th, h_inv)
+        Hi = _linalg.cholesky_inverse(H) if h_inv is None else h_inv[0]
         V = Hi + Hi @ C @ Hi
         return th, 0.5 * (V + V.T)
     _check_pd(H, "likelihood curvature H (Laplace precision without the prior)", th)

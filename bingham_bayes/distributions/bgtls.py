@@ -34,6 +34,7 @@ import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy import linalg
 
 from .. import _linalg, _validate
 from ..simulate import simulate_eiv  # noqa: F401 (re-exported: bingham_bayes.simulate_eiv)
@@ -44,7 +45,9 @@ from ..tls import (
     _as_data,
     _as_sigma,
     _as_weights,
+    _gtls_common,
     _gtls_eig,
+    _pow2_rescaled,
     as_row_sigmas,
 )
 from . import _bgtls_input, _interface
@@ -104,6 +107,22 @@ def conjugate_prior(samples: ArrayLike, *, weights: ArrayLike | None = None) -> 
 def _psd_sqrt(S: np.ndarray) -> np.ndarray:
     w, U = np.linalg.eigh(S)
     return U * np.sqrt(np.maximum(w, 0.0))
+
+
+def _triangular_factor(X: np.ndarray) -> np.ndarray:
+    """Upper-triangular ``R`` (n, n) with ``R' R = X' X``, by Householder QR of ``X``.
+
+    The posterior keeps it beside ``Omega`` so that its MAP is computed from the data, as
+    :func:`~bingham_bayes.tls.gtls` does, and never from the Gram matrix (whose rounding
+    squares the condition number of offset or badly scaled error-free columns).
+    """
+    n = X.shape[1]
+    if X.shape[0] == 0:
+        return np.zeros((n, n))
+    R = linalg.qr(X, mode="r", check_finite=False)[0][:n]
+    if R.shape[0] < n:
+        R = np.vstack([R, np.zeros((n - R.shape[0], n))])
+    return np.triu(R)
 
 
 def _check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
@@ -216,6 +235,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         self._Omega = Om
         self._Sigma = S
         self._rows = None
+        self._R = None  # square-root factor of the data part (from_data / update)
 
     def _init(self, *, prior, n, neff, forgetting, m):
         if prior is not None:
@@ -243,6 +263,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         self._Omega = None
         self._Sigma = None
         self._rows = (D, S, w)
+        self._R = None
         return self
 
     # ------------------------------------------------------------------ construction
@@ -377,6 +398,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         else:
             Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
             out = cls(Omega, S, prior=normal, n_samples=N, effective_samples=neff, forgetting=lam)
+            # -Omega = R'R / 2: the prior's rows (a square root of -2 Phi) and the data's
+            rows = D if w is None else D * np.sqrt(w)[:, None]
+            if np.any(Phi):
+                rows = np.vstack([math.sqrt(lam**N) * _psd_sqrt(-2.0 * Phi).T, rows])
+            out._R = _triangular_factor(rows)
         out._intercept = bool(intercept)
         return out
 
@@ -451,6 +477,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             out._Omega = 0.5 * (Omega + Omega.T)
             out._Sigma = self._Sigma
             out._rows = None
+            out._R = None
+            if self._R is not None:
+                out._R = _triangular_factor(
+                    np.vstack([math.sqrt(decay) * self._R, D * np.sqrt(w_new)[:, None]])
+                )
             out._intercept = self._intercept
             return out
         if Sigma_new is None:
@@ -690,12 +721,61 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         th = self.map() if theta is None else theta
         return -self.hess_log_kernel(th)
 
+    def _curvature_inverse(self, theta: np.ndarray) -> tuple[np.ndarray, float] | None:
+        r"""Inverse of the likelihood curvature :math:`H = -\nabla^2 f` at ``theta``.
+
+        From the triangular factor of the data (homoscedastic, built by :meth:`from_data`).
+        With :math:`-2\Omega = R^T R` and :math:`R_{11}` its leading m x m block,
+        :math:`H = R_{11}^T M R_{11}` where ``M`` is :math:`H` with the data's own
+        conditioning taken out (``M = I / b`` plus terms of rank <= 2 and the noise block);
+        so :math:`H^{-1} = R_{11}^{-1} M^{-1} R_{11}^{-T}` by triangular solves, never from
+        :math:`H` itself, whose rounding squares the condition number of offset or badly
+        scaled error-free columns. Returns ``(H^-1, min eig of M scaled to a unit
+        diagonal)``, or ``None`` where there is no factor or :math:`R_{11}` is singular.
+        """
+        if self._R is None:
+            return None
+        m = self._m
+        R = _pow2_rescaled(self._R)
+        kr = _linalg.pow2_exponent(self._R) - _linalg.pow2_exponent(R)  # R = 2^-kr R_user
+        R11 = R[:m, :m]
+        dg = np.abs(np.diagonal(R11))
+        if not np.all(dg > np.finfo(float).eps * max(float(np.max(np.abs(R))), 1e-300)):
+            return None
+        ks = _linalg.pow2_exponent(np.diagonal(self._Sigma))
+        S = np.ldexp(self._Sigma, ks)  # f is homogeneous of degree -1 in Sigma
+        t = _linalg.extend(theta)
+        u = R @ t
+        a = -0.5 * float(u @ u)
+        St = S @ t
+        b = float(t @ St)
+        p = -0.5 * u[:m]  # R11^-T g_Omega, g_Omega = (Omega t)_{1:m} = -R11' u_{1:m} / 2
+        q = linalg.solve_triangular(R11, St[:m], trans="T")
+        G = linalg.solve_triangular(R11, _psd_sqrt(S[:m, :m]), trans="T")
+        M = (
+            np.eye(m) / b
+            + 4.0 * (np.outer(p, q) + np.outer(q, p)) / b**2
+            - 8.0 * a * np.outer(q, q) / b**3
+            + 2.0 * a * (G @ G.T) / b**2
+        )
+        M = 0.5 * (M + M.T)
+        rel = _linalg.relative_min_eig(M)
+        if not rel > 0:
+            return None, rel
+        X = linalg.solve_triangular(R11, _linalg.cholesky_inverse(M))
+        Hi = linalg.solve_triangular(R11, X.T)
+        # undo the exact rescalings: H was computed for 2^kr R and 2^ks Sigma
+        Hi = np.ldexp(0.5 * (Hi + Hi.T), 2 * kr - ks)
+        return Hi, rel
+
     # ------------------------------------------------------------------ point estimate
     @functools.cached_property
     def _map(self) -> np.ndarray:
         m = self._m
         if self._rows is None:
             if self._prior is None:
+                if self._R is not None:  # from the data, as gtls: no Gram matrix
+                    return _gtls_common(_pow2_rescaled(self._R), self._Sigma, rtol=1e-10)
                 return _gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
             theta0 = None
             if np.any(self._Omega):
