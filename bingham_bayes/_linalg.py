@@ -472,6 +472,11 @@ def ratio_derivatives(
     # b^2 and b^3 neither under- nor overflow whatever the units of the variances
     k = pow2_exponent(S)
     S = np.ldexp(S, k)
+    # and of degree 0 in t: each t is divided by a power of two near its largest entry,
+    # so that a and b do not overflow at huge theta (the gradient then carries 1/kappa,
+    # the Hessian 1/kappa^2)
+    kt = -np.frexp(np.max(np.abs(t), axis=-1))[1]
+    t = np.ldexp(t, kt[..., None])
     At = np.einsum("...ij,...j->...i", A, t)
     St = np.einsum("...ij,...j->...i", S, t)
     a = np.einsum("...i,...i->...", t, At)
@@ -482,6 +487,7 @@ def ratio_derivatives(
     gA = At[..., :-1]
     gS = St[..., :-1]
     grad = np.ldexp(2.0 * gA / b[..., None] - 2.0 * (a / b**2)[..., None] * gS, k)
+    grad = np.ldexp(grad, kt[..., None])
     if order == 1:
         return f, grad
     A11 = A[..., :-1, :-1]
@@ -495,7 +501,7 @@ def ratio_derivatives(
         + 8.0 * a_ * gS[..., :, None] * gS[..., None, :] / b_**3
         - 2.0 * a_ * S11 / b_**2
     )
-    return f, grad, np.ldexp(hess, k)
+    return f, grad, np.ldexp(np.ldexp(hess, k), 2 * kt[..., None, None])
 
 
 def rows_ratio_derivatives(
@@ -683,3 +689,144 @@ def damped_newton(
                 break
             lam = min(lam * iota, hi)
     return NewtonResult(x, float(val), g, H, it, converged)
+
+
+def rows_least_squares(
+    x0: np.ndarray,
+    D: np.ndarray,
+    S: np.ndarray,
+    w: np.ndarray,
+    *,
+    prior_root: np.ndarray | None = None,
+    prior_mean: np.ndarray | None = None,
+) -> tuple[np.ndarray, bool]:
+    r"""Minimise :math:`\tfrac12\sum_i w_i (d_i^T t)^2 / t^T S_i t` by MINPACK's LM.
+
+    The objective (plus a Normal prior) is a sum of squares; MINPACK's Levenberg-Marquardt
+    works on its residuals.
+
+    Parameters
+    ----------
+    x0 : numpy.ndarray, shape (m,)
+        Starting point.
+    D, S, w : numpy.ndarray
+        Rows (N, n), their covariances (N, n, n) and weights (N,).
+    prior_root, prior_mean : numpy.ndarray, optional
+        ``L'`` with ``L L' = P`` the prior precision, and the prior mean: extra residuals
+        :math:`L^T(\theta - \mu)`.
+
+    Returns
+    -------
+    x : numpy.ndarray, shape (m,)
+        The minimiser found.
+    converged : bool
+        Whether MINPACK met one of its tolerances.
+
+    Notes
+    -----
+    The residuals :math:`\rho_i = \sqrt{w_i}\, d_i^T t / \sqrt{t^T S_i t}` of rows with a
+    near-zero covariance are huge away from their hyperplane: the Hessian of the sum then
+    has a condition number near the ratio of the variances (1e30 for one near-exact row),
+    and a Newton step formed from it cannot see the valley along the exact row's
+    constraint. MINPACK works on the Jacobian of the residuals by QR with column pivoting,
+    so the heavy rows act as constraints and the rest are fitted along them.
+    """
+    from scipy import optimize  # only here: the Newton path needs no scipy.optimize
+
+    sw = np.sqrt(w)
+    X = D[:, :-1]
+
+    def res(th):
+        t = extend(th)
+        St = np.einsum("nij,j->ni", S, t)
+        out = sw * (D @ t) / np.sqrt(St @ t)
+        if prior_root is not None:
+            out = np.concatenate([out, prior_root @ (th - prior_mean)])
+        return out
+
+    def jac(th):
+        t = extend(th)
+        r = D @ t
+        St = np.einsum("nij,j->ni", S, t)
+        s = St @ t
+        J = sw[:, None] * (X / np.sqrt(s)[:, None] - (r / s**1.5)[:, None] * St[:, :-1])
+        if prior_root is not None:
+            J = np.vstack([J, prior_root])
+        return J
+
+    if D.shape[0] + (0 if prior_root is None else prior_root.shape[0]) < x0.shape[0]:
+        return x0, False  # MINPACK needs at least as many residuals as unknowns
+    out = optimize.least_squares(
+        res, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000
+    )
+    return out.x, bool(out.status > 0)
+
+
+#: A flat-prior heteroscedastic MAP whose value is within this (relative) of the
+#: kernel's limit at infinity has no finite mode that double precision can tell apart.
+INFINITE_MODE_RTOL = 1e-8
+
+
+def rows_limit_at_infinity(
+    u: np.ndarray, D: np.ndarray, S: np.ndarray, w: np.ndarray
+) -> float:
+    r"""Limit of the heteroscedastic GTLS log kernel at infinity along ``u``.
+
+    The kernel :math:`-\tfrac12\sum_i w_i (d_i^T t)^2 / t^T S_i t` at
+    :math:`\theta = s u`, :math:`s \to \infty`.
+
+    Parameters
+    ----------
+    u : numpy.ndarray, shape (m,)
+        Direction (any non-zero scale).
+    D, S, w : numpy.ndarray
+        Rows (N, n), covariances (N, n, n), weights (N,).
+
+    Returns
+    -------
+    float
+        :math:`-\tfrac12\sum_i w_i (x_i^T u)^2 / u^T S_{i,xx} u` (the fit of the
+        hyperplane that contains the output axis); ``-inf`` where a row has
+        :math:`u^T S_{i,xx} u = 0` but :math:`x_i^T u \ne 0`.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    u = u / np.max(np.abs(u))
+    r = D[:, :-1] @ u
+    s = np.einsum("i,nij,j->n", u, S[:, :-1, :-1], u)
+    live = w > 0
+    r, s, ww = r[live], s[live], w[live]
+    if np.any((s <= 0) & (r != 0)):
+        return float("-inf")
+    ok = s > 0
+    return float(-0.5 * np.sum(ww[ok] * r[ok] ** 2 / s[ok]))
+
+
+def rows_infinite_mode(
+    theta: np.ndarray, value: float, D: np.ndarray, S: np.ndarray, w: np.ndarray
+) -> np.ndarray | None:
+    """Direction in which the flat-prior kernel is as high at infinity as at ``theta``.
+
+    Tried: the direction of ``theta`` itself and the best vertical hyperplane of the
+    average covariance (smallest generalized eigenvector of the regressors' block).
+    Returns that direction, or ``None`` when ``value`` beats both limits by more than
+    :data:`INFINITE_MODE_RTOL` relative.
+    """
+    cands = []
+    if np.any(theta):
+        cands.append(np.asarray(theta, dtype=np.float64))
+    m = D.shape[1] - 1
+    X = D[:, :-1] * np.sqrt(w)[:, None]
+    Sb = np.einsum("n,nij->ij", w, S[:, :-1, :-1]) / max(float(w.sum()), 1e-300)
+    if np.any(Sb):
+        try:
+            res = min_generalized_eig(X.T @ X, Sb)
+            cands.append(res.vector)
+        except np.linalg.LinAlgError:
+            pass
+    if m == 1:
+        cands = [np.ones(1)]
+    for u in cands:
+        lim = rows_limit_at_infinity(u, D, S, w)
+        if lim >= value - INFINITE_MODE_RTOL * (1.0 + abs(value)):
+            return u / np.linalg.norm(u)
+    return None

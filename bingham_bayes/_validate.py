@@ -204,6 +204,32 @@ def as_int(x: object, name: str, *, minimum: int | None = None) -> int:
     return val
 
 
+def as_bool(x: object, name: str) -> bool:
+    """Return a bool (Python or numpy), or raise: no truthiness of strings, lists, ints.
+
+    Parameters
+    ----------
+    x : object
+        Input.
+    name : str
+        Argument name used in error messages.
+
+    Returns
+    -------
+    bool
+        The value.
+
+    Raises
+    ------
+    TypeError
+        If ``x`` is not ``True`` / ``False`` (``'no'``, ``[0]``, ``1`` and ``None`` are
+        refused: their truth value is not what was meant).
+    """
+    if not isinstance(x, (bool, np.bool_)):
+        raise TypeError(f"`{name}` must be True or False; got {type(x).__name__} {x!r}")
+    return bool(x)
+
+
 def as_rng(rng: object, name: str = "rng") -> np.random.Generator:
     """Return ``numpy.random.default_rng(rng)``, refusing what cannot seed it by name.
 

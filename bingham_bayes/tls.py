@@ -26,6 +26,7 @@ issue's public name), while ``bingham_bayes.tls.gtls`` etc. stay module attribut
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -673,8 +674,32 @@ def _gtls_rows(
     """
     S_bar = np.einsum("n,nij->ij", w, S) / float(w.sum())
     theta0 = _gtls_data(X, S_bar, rtol=rtol)
-    res = _linalg.damped_newton(lambda th: _linalg.rows_ratio_derivatives(th, D, S, w), theta0)
-    if not res.converged or np.linalg.eigvalsh(-res.hess)[0] <= 0:
+
+    def fun(th):
+        return _linalg.rows_ratio_derivatives(th, D, S, w)
+
+    res = _linalg.damped_newton(fun, theta0)
+    # rows of very different noise (a near-exact row) defeat Newton's Hessian: polish as a
+    # sum of squares (_linalg.rows_least_squares), then let Newton confirm the point
+    x_ls, ls_ok = _linalg.rows_least_squares(res.x, D, S, w)
+    polished = False
+    if np.all(np.isfinite(x_ls)) and float(fun(x_ls)[0]) > res.value:
+        again = _linalg.damped_newton(fun, x_ls)
+        if again.value >= res.value:
+            res = again
+        if ls_ok and not res.converged:  # MINPACK's tolerances were met
+            res = dataclasses.replace(res, converged=True)
+        # there the Hessian's condition number is the ratio of the variances: its
+        # rounded eigenvalues cannot tell flat from steep
+        polished = ls_ok
+    u = _linalg.rows_infinite_mode(res.x, res.value, D, S, w)
+    if u is not None:
+        raise NoSolutionError(
+            "no GTLS solution: the heteroscedastic objective is as low as |theta| -> inf "
+            f"along the direction {np.array2string(u, precision=3)} (the best-fitting "
+            "hyperplane contains the output axis)"
+        )
+    if not res.converged or (not polished and np.linalg.eigvalsh(-res.hess)[0] <= 0):
         warnings.warn(
             "the heteroscedastic GTLS objective is flat or not concave at the solution "
             f"found (converged={res.converged}); the solution may not be unique",

@@ -298,7 +298,15 @@ def _fused(terms: dict) -> tuple[np.ndarray, np.ndarray]:
         h_inv = terms.get("_H_inv")
         _check_pd(H, "likelihood curvature H (Laplace precision)", th, h_inv)
         Hi = _linalg.cholesky_inverse(H) if h_inv is None else h_inv[0]
-        V = Hi + Hi @ C @ Hi
+        with np.errstate(over="ignore", invalid="ignore"):
+            V = Hi + Hi @ C @ Hi
+        if not np.all(np.isfinite(V)):
+            raise EIVUnavailableError(
+                f"the EIV covariance at theta = {np.array2string(th, precision=4)} "
+                f"overflows double precision (curvature variances up to "
+                f"{float(np.max(np.diag(Hi))):.3g}): the noise variance swamps the data, "
+                "which then do not locate theta at all"
+            )
         return th, 0.5 * (V + V.T)
     _check_pd(H, "likelihood curvature H (Laplace precision without the prior)", th)
     P, mu = prior.precision, prior.mean

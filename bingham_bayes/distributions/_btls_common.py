@@ -108,16 +108,21 @@ def rayleigh(theta: np.ndarray, Omega: np.ndarray, order: int = 2):
 def jacobian_terms(theta: np.ndarray, order: int = 2):
     """``-(m+1)/2 log(1 + |theta|^2)``, its gradient and Hessian."""
     m = theta.shape[-1]
-    r = 1.0 + np.einsum("...i,...i->...", theta, theta)
-    val = -0.5 * (m + 1) * np.log(r)
+    # 1 + |theta|^2 = 2^(2k) (2^-2k + |2^-k theta|^2): no overflow at huge theta
+    k = np.maximum(np.frexp(np.max(np.abs(theta), axis=-1))[1], 0)
+    ts = np.ldexp(theta, -k[..., None])
+    rs = np.ldexp(1.0, -2 * k) + np.einsum("...i,...i->...", ts, ts)  # r = 2^(2k) rs
+    val = -0.5 * (m + 1) * (np.log(rs) + 2.0 * k * math.log(2.0))
     if order == 0:
         return (val,)
-    grad = -(m + 1) * theta / r[..., None]
+    grad = -(m + 1) * np.ldexp(ts / rs[..., None], -k[..., None])  # theta / r
     if order == 1:
         return val, grad
     eye = np.eye(m)
-    outer = theta[..., :, None] * theta[..., None, :]
-    hess = -(m + 1) * (eye / r[..., None, None] - 2.0 * outer / (r**2)[..., None, None])
+    outer = ts[..., :, None] * ts[..., None, :] / (rs**2)[..., None, None]  # theta theta'/r^2
+    hess = -(m + 1) * (
+        np.ldexp(eye / rs[..., None, None] - 2.0 * outer, -2 * k[..., None, None])
+    )
     return val, grad, hess
 
 

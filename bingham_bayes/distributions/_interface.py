@@ -180,6 +180,12 @@ def as_confidence(
     c = float(confidence)
     if not (0.0 < c < 1.0):
         raise ValueError(f"`{name}` must lie in (0, 1); got {confidence!r}")
+    if 0.5 * (1.0 + c) >= 1.0:  # the upper quantile level rounds to 1: an infinite bound
+        raise ValueError(
+            f"`{name}` = 1 - {1.0 - c:.3g} is too close to 1: the upper quantile level "
+            f"1 - (1 - {name}) / 2 rounds to 1 in double precision (an infinite bound); "
+            f"use at most 1 - 2**-52 = {1.0 - 2.0**-52!r}"
+        )
     return c
 
 

@@ -28,6 +28,7 @@ measure, and maps back to a proper density of :math:`\theta` (:meth:`angular_log
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
@@ -42,6 +43,7 @@ from ..simulate import simulate_eiv  # noqa: F401 (re-exported: bingham_bayes.si
 # names, not the module: `bingham_bayes.tls` may be re-exported as the function
 from ..tls import (
     NonUniqueSolutionWarning,
+    NoSolutionError,
     _as_data,
     _as_sigma,
     _as_weights,
@@ -123,6 +125,16 @@ def _triangular_factor(X: np.ndarray) -> np.ndarray:
     if R.shape[0] < n:
         R = np.vstack([R, np.zeros((n - R.shape[0], n))])
     return np.triu(R)
+
+
+def _infinite_mode_message(u: np.ndarray) -> str:
+    return (
+        "the flat-prior posterior has no finite mode: the kernel is as high as |theta| -> inf "
+        f"along the direction {np.array2string(u, precision=3)} (the best-fitting "
+        "hyperplane contains the output axis), so the MAP runs off to infinity and no "
+        "interval exists; give it a proper `prior` (a Normal), or more informative data "
+        "or noise variances"
+    )
 
 
 def _check_t_sigma(S: np.ndarray, name: str = "Sigma") -> None:
@@ -325,9 +337,14 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             For non-finite data, a noise of a shape that fits none of the forms (the
             message lists the valid shapes for this ``D``), negative variances, an
             indefinite or non-symmetric covariance (e.g. the thesis's eq. 7.27),
-            :math:`t^T\Sigma t = 0` for some :math:`\theta`, fewer rows than
-            parameters without a prior, a non-NSD :math:`\Phi_p`, :math:`\Phi_p` with
-            per-row noise, or ``forgetting`` outside (0, 1].
+            :math:`t^T\Sigma t = 0` for some :math:`\theta` (a zero output variance
+            said as such), fewer rows than parameters without a prior, a ``D`` that
+            looks transposed (few rows, many columns), a constant column of ``D``
+            (e.g. a column of ones) together with ``intercept=True``, a non-NSD
+            :math:`\Phi_p`, :math:`\Phi_p` with per-row noise, or ``forgetting``
+            outside (0, 1].
+        TypeError
+            If ``intercept`` is not a bool (``numpy.bool_`` accepted).
 
         Examples
         --------
@@ -347,11 +364,15 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        # argument checks, in order: the flags, the layout of D, the noise, the columns
+        intercept = _validate.as_bool(intercept, "intercept")
         D = _as_data(D, min_rows=0)
         N, n = D.shape
+        _bgtls_input.check_transposed(D, Sigma, row_var, has_prior=prior is not None)
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
         if kind == "common":
             _check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
+        _bgtls_input.check_layout(D, kind, S, intercept)
         if intercept:
             D = _bgtls_input.with_intercept_rows(D)
             S = _bgtls_input.with_intercept_sigma(S)
@@ -813,6 +834,26 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             res = _linalg.damped_newton(fun, np.asarray(x0, dtype=np.float64))
             if best is None or res.value > best.value:
                 best = res
+        if self._rows is not None:
+            # rows of very different noise (a near-exact row) make the Hessian too
+            # ill-conditioned for Newton: polish as a sum of squares (see
+            # _linalg.rows_least_squares), then let Newton confirm the point
+            D, S, w = self._rows
+            q = self._prior
+            root = None if q is None else np.linalg.cholesky(q.precision).T
+            x_ls, ls_ok = _linalg.rows_least_squares(
+                best.x, D, S, w, prior_root=root, prior_mean=None if q is None else q.mean
+            )
+            if np.all(np.isfinite(x_ls)) and float(self._derivs(x_ls, 0)[0]) > best.value:
+                polished = _linalg.damped_newton(fun, x_ls)
+                if polished.value >= best.value:
+                    best = polished
+                if ls_ok and not best.converged:  # MINPACK's tolerances were met
+                    best = dataclasses.replace(best, converged=True)
+            if q is None:
+                u = _linalg.rows_infinite_mode(best.x, best.value, D, S, w)
+                if u is not None:
+                    raise NoSolutionError(_infinite_mode_message(u))
         if not best.converged:
             warnings.warn(
                 f"the damped Newton MAP search stopped after {best.iterations} steps without "
@@ -837,7 +878,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         Raises
         ------
         NoSolutionError
-            If the GTLS problem has no solution and there is no Normal prior.
+            If the GTLS problem has no solution and there is no Normal prior; for
+            per-row covariances also when the kernel is as high at infinity as at the
+            best finite point found (its limit along the MAP's direction or the best
+            vertical hyperplane's, within a relative 1e-8): the flat-prior posterior
+            then has no finite mode, and the message names the remedy, a proper prior.
 
         Warns
         -----

@@ -148,7 +148,7 @@ class BTLSPosterior:
             ``noise_var`` that is not a positive scalar, a ``prior`` of the wrong shape
             or not symmetric, or ``intercept=True``.
         """
-        if intercept:
+        if _validate.as_bool(intercept, "intercept"):
             _c.refuse_intercept("BTLSPosterior")
         s2 = _c.noise_var(noise_var)
         Om, N = _c.data_matrix(D, s2, "BTLSPosterior")

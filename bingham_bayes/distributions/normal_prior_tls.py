@@ -139,7 +139,7 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         TypeError
             If the prior is given twice or not at all, or ``prior`` is not a Normal.
         """
-        if intercept:
+        if _validate.as_bool(intercept, "intercept"):
             _c.refuse_intercept("NormalPriorTLSPosterior")
         if prior is not None:
             if prior_mean is not None or prior_cov is not None:

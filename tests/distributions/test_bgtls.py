@@ -425,7 +425,8 @@ def test_heteroscedastic_normal_prior():
         (np.eye(3), "shape"),
         (np.array([[0.3162, 0.37], [0.37, 0.3162]]), "semi-definite"),  # eq. (7.27)
         (np.array([[1.0, 0.1], [0.0, 1.0]]), "symmetric"),
-        (np.diag([1.0, 0.0]), "t' Sigma t = 0"),
+        (np.diag([1.0, 0.0]), "output .* zero variance"),
+        (np.ones((2, 2)), "t' Sigma t = 0"),  # vanishes at theta = 1
         (np.zeros((2, 2)), "zero"),
         (np.full((2, 2), np.inf), "finite"),
     ],
