@@ -13,7 +13,10 @@ Every case is a small function in the registry below, classified as
 Groups: numerics at the documented range (normaliser, GTLS units / scale / tiny
 variances, inverse iteration), refusals of bad arguments (``tls``, ``Bingham``,
 ``Normal``, the posteriors' ``from_data``, the recursive constructors, ``update`` and
-``from_state_dict``).
+``from_state_dict``); and the second hardening round's numerics and posteriors
+(``hardening numerics``, ``hardening posteriors``, ``hardening from_data``: the
+normaliser with one eigenvalue apart at high d, units of error-free columns, near-exact
+rows, MAPs at infinity, confidence levels next to 1, the intercept flag, plain words).
 
 Usage::
 
@@ -682,6 +685,180 @@ for _alg in FACTORIES:
         return bool(np.array_equal(a, b)), "continued bit-identically after an NPZ round trip"
 
     add_ok("state restores", f"{_alg}_restore_npz_roundtrip", _roundtrip)
+
+
+# ------------------------------------------------------------------ hardening: numerics
+# and posteriors (second round): the normaliser with one eigenvalue apart at high d, units
+# and offsets of error-free columns and the scale of the variances in BGTLSPosterior,
+# silent wrong answers of the posteriors, plain words for natural mistakes in from_data.
+def _register_hardening_numerics_posteriors() -> None:
+    from bingham_bayes import gtls
+    from bingham_bayes.approx.eiv import eiv_normal
+
+    def one_apart(d, kappa):
+        with mp.workdps(40):
+            k = mp.mpf(kappa)
+            f = mp.hyp1f1(mp.mpf(1) / 2, mp.mpf(d) / 2, k)
+            ref = _log_area(d) + float(mp.log(f))
+            gref = float(mp.hyp1f1(mp.mpf(3) / 2, mp.mpf(d) / 2 + 1, k) / (d * f))
+        lam = np.r_[kappa, np.zeros(d - 1)]
+        err = abs(nz.log_normalizer_contour(lam) - ref)
+        gerr = abs(nz.grad_log_normalizer(lam)[0] - gref)
+        tol = NORMALIZER_TOL(ref)
+        return err < tol and gerr < tol, f"vs 1F1(1/2; d/2; kappa): {err:.2e}, grad {gerr:.2e}"
+
+    pts = [(200, 128.49372384937237), (100, 77.82)] + [
+        (d, round(f * d, 2)) for d in (60, 80, 130, 160, 200) for f in (0.6, 0.7, 0.8, 0.9, 1.0)
+    ]
+    for d, kappa in pts:
+        add_ok("hardening numerics", f"normalizer_one_apart_d{d}_k{kappa:g}",
+               lambda d=d, kappa=kappa: one_apart(d, kappa))  # fmt: skip
+
+    def units_data():
+        rng = np.random.default_rng(0)
+        N = 200
+        xt, z = rng.uniform(0, 10, N), rng.uniform(-1, 1, N)
+        y = 1.5 * xt + 0.7 * z + 2.0 + rng.normal(0, 0.3**0.5, N)
+        return xt + rng.normal(0, 0.4**0.5, N), z, y, N
+
+    S4 = np.diag([0.4, 0.0, 0.0, 0.3])
+
+    def units(a, c):
+        x, z, y, N = units_data()
+        base = eiv_normal(BGTLSPosterior.from_data(np.c_[x, z, np.ones(N), y], S4))
+        D = np.c_[x, a * z + c, np.ones(N), y]
+        post = BGTLSPosterior.from_data(D, S4)
+        T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0 / a, 0.0], [0.0, -c / a, 1.0]])
+        mu, cov = T @ base.mean, T @ base.cov @ T.T
+        sd = np.sqrt(np.diag(cov))
+        got = eiv_normal(post)  # the default interval's normal
+        e_map = float(np.max(np.abs(post.map() - mu) / sd))
+        e_gtls = float(np.max(np.abs(post.map() - gtls(D, S4)) / sd))
+        e_cov = float(np.max(np.abs(got.cov - cov) / np.outer(sd, sd)))
+        kappa = float(np.max(np.abs(D[:, 1])) / np.std(D[:, 1]))
+        tol = 2e-13 + 30 * np.finfo(float).eps * kappa
+        lo, hi = post.interval()
+        fine = max(e_map, e_gtls, e_cov) < tol and np.all(np.isfinite(lo) & np.isfinite(hi))
+        return bool(fine), f"MAP {e_map:.1e}, vs gtls {e_gtls:.1e}, cov {e_cov:.1e} (tol {tol:.1e})"
+
+    for a, c in [(1e6, 0.0), (1.0, 1e4), (1.0, 1e5)]:
+        add_ok("hardening numerics", f"bgtls_error_free_column_a{a:g}_c{c:g}",
+               lambda a=a, c=c: units(a, c))  # fmt: skip
+
+    def variance_scale(scale):
+        x, _, y, N = units_data()
+        D = np.c_[x, y]
+        base = BGTLSPosterior.from_data(D, np.diag([0.4, 0.3]), intercept=True).map()
+        post = BGTLSPosterior.from_data(D, np.diag([0.4, 0.3]) * scale, intercept=True)
+        ref = gtls(np.c_[x, np.ones(N), y], np.diag([0.4, 0.0, 0.3]) * scale)
+        lo, hi = post.interval()
+        e = float(np.max(np.abs(post.map() - base) / np.abs(base)))
+        fine = e < 1e-13 and np.allclose(post.map(), ref, rtol=1e-13) and np.all(lo <= hi)
+        return bool(fine), f"MAP vs unscaled {e:.1e}; interval {_short((lo, hi))}"
+
+    for scale in (1e-25, 1e-100, 1e-200):
+        add_ok("hardening numerics", f"bgtls_intercept_variances_x{scale:g}",
+               lambda scale=scale: variance_scale(scale))  # fmt: skip
+
+    # ---- posteriors: silent wrong answers
+    def line(seed, N=40):
+        rng = np.random.default_rng(seed)
+        xt = np.linspace(0.0, 10.0, N)
+        return np.c_[xt + 0.2 * rng.standard_normal(N),
+                     1.5 + 0.8 * xt + 0.3 * rng.standard_normal(N)]  # fmt: skip
+
+    def near_exact(seed):
+        from scipy import optimize
+
+        D = line(seed)
+        v = np.tile([0.04, 0.09], (40, 1))
+        v[0] = 1e-30
+        post = BGTLSPosterior.from_data(D, row_var=v, intercept=True)
+        th = post.map()
+        x0, y0 = D[0]
+
+        def rest(b):
+            r = D[1:, 1] - b * D[1:, 0] - (y0 - b * x0)
+            return 0.5 * np.sum(r**2 / (0.09 + b * b * 0.04))
+
+        b = optimize.minimize_scalar(rest, bracket=(0.0, 2.0), tol=1e-12).x
+        obj = -float(post.log_kernel(th))
+        return abs(obj - rest(b)) < 1e-9 * rest(b), f"objective {obj:.6g} vs direct {rest(b):.6g}"
+
+    for seed in (3, 4, 5):
+        add_ok("hardening posteriors", f"bgtls_near_exact_row_seed{seed}",
+               lambda seed=seed: near_exact(seed))  # fmt: skip
+
+    def vertical(intercept):
+        rng = np.random.default_rng(1)
+        sx = rng.uniform(0.5, 1.5, 50)
+        D = np.c_[sx * rng.standard_normal(50), 10 * rng.standard_normal(50)]
+        return BGTLSPosterior.from_data(D, row_var=np.c_[sx**2, np.full(50, 0.01)],
+                                        intercept=intercept)  # fmt: skip
+
+    for icpt in (False, True):
+        add_refusal("hardening posteriors", f"bgtls_no_finite_mode_map_intercept{icpt}",
+                    "prior", lambda i=icpt: vertical(i).map(), "no finite mode")  # fmt: skip
+        add_refusal("hardening posteriors", f"bgtls_no_finite_mode_interval_intercept{icpt}",
+                    "prior", lambda i=icpt: vertical(i).interval(), "no finite mode")  # fmt: skip
+
+    def three():
+        from bingham_bayes.distributions.bgtls import simulate_eiv
+
+        D = simulate_eiv([1.5], 200, Sigma=0.1 * np.eye(2), rng=0)
+        return {
+            "BGTLSPosterior": lambda **k: BGTLSPosterior.from_data(D, 0.1 * np.eye(2), **k),
+            "BTLSPosterior": lambda **k: BTLSPosterior.from_data(D, 0.1, **k),
+            "NormalPriorTLSPosterior": lambda **k: NormalPriorTLSPosterior.from_data(
+                D, 0.1, prior=Normal([1.0], [[1.0]]), **k
+            ),
+        }
+
+    for name in ("BGTLSPosterior", "BTLSPosterior", "NormalPriorTLSPosterior"):
+        add_refusal("hardening posteriors", f"{name}_interval_1_minus_2_53", "confidence",
+                    lambda n=name: three()[n]().interval(1 - 2**-53))  # fmt: skip
+        for bad in ("no", [0]):
+            add_refusal("hardening posteriors", f"{name}_intercept_{bad!r}", "intercept",
+                        lambda n=name, b=bad: three()[n](intercept=b))  # fmt: skip
+
+    def btls_far_out():
+        post = three()["BTLSPosterior"]()
+        val = float(post.logpdf([1e155]))
+        ref = post.Omega[0, 0] - 2 * math.log(1e155) - post.log_normalizer()
+        return abs(val - ref) < 1e-12 * abs(ref), f"logpdf(1e155) = {val!r}, limit {ref:.12g}"
+
+    add_ok("hardening posteriors", "btls_logpdf_1e155", btls_far_out)
+
+    def btls_swamped():
+        x = np.linspace(0.0, 1.0, 50)
+        lo, hi = BTLSPosterior.from_data(np.c_[x, x], 1e200).interval()
+        # nothing learnt: the posterior is the Jacobian's, a standard Cauchy
+        fine = np.allclose([lo[0], hi[0]], [-12.706204736, 12.706204736], rtol=1e-6)
+        return bool(fine), f"interval {_short((lo, hi))} (Cauchy: +-12.7062)"
+
+    add_ok("hardening posteriors", "btls_noise_1e200_interval", btls_swamped)
+
+    # ---- from_data: plain words for natural mistakes
+    v40 = np.tile([0.04, 0.09], (40, 1))
+    add_refusal("hardening from_data", "bgtls_transposed_D_row_var", "D",
+                lambda: BGTLSPosterior.from_data(line(3).T, row_var=v40), "transposed")  # fmt: skip
+    add_refusal("hardening from_data", "bgtls_transposed_D_scalar", "D",
+                lambda: BGTLSPosterior.from_data(line(3).T, 0.1), "transposed")  # fmt: skip
+    const_x = np.c_[np.full(40, 3.0), line(3)[:, 1]]
+    add_refusal("hardening from_data", "bgtls_constant_x_zero_sy", "row_var",
+                lambda: BGTLSPosterior.from_data(
+                    const_x, row_var=np.c_[np.full(40, 0.04), np.zeros(40)]),
+                "zero variance")  # fmt: skip
+    add_refusal("hardening from_data", "bgtls_constant_x_with_intercept", "D",
+                lambda: BGTLSPosterior.from_data(const_x, [0.04, 0.09], intercept=True),
+                "constant", "intercept")  # fmt: skip
+    ones = np.c_[line(3)[:, 0], np.ones(40), line(3)[:, 1]]
+    add_refusal("hardening from_data", "bgtls_ones_column_with_intercept", "D",
+                lambda: BGTLSPosterior.from_data(ones, [0.04, 0.0, 0.09], intercept=True),
+                "column of ones", "intercept")  # fmt: skip
+
+
+_register_hardening_numerics_posteriors()
 
 
 # ------------------------------------------------------------------ main
