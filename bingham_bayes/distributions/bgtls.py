@@ -909,6 +909,15 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             If the precision at the MAP is not positive definite (a flat direction:
             the data do not determine theta).
         """
+        if self._prior is None:
+            # from the data's triangular factor where there is one: the covariance does
+            # not depend on the units or offsets of error-free columns
+            inv = self._curvature_inverse(self._map)
+            if inv is not None and inv[0] is not None:
+                try:
+                    return Normal(self._map, inv[0])
+                except ValueError:
+                    pass  # the message below, from the precision itself
         P = -self._derivs(self._map, 2)[2]
         try:
             return Normal.from_precision(self._map, P)

@@ -51,6 +51,11 @@ def test_error_free_column_units_and_offset(a, c):
     np.testing.assert_array_less(np.abs(post.map() - gtls(D, SIGMA)) / sd, tol)
     got = eiv_normal(post)
     np.testing.assert_array_less(np.abs(got.cov - cov) / np.outer(sd, sd), tol)
+    # the Laplace approximation (the exact posterior of the noise-free block) likewise
+    lap, lap0 = post.laplace(), base.laplace()
+    lcov = T @ lap0.cov @ T.T
+    lsd = np.sqrt(np.diag(lcov))
+    np.testing.assert_array_less(np.abs(lap.cov - lcov) / np.outer(lsd, lsd), tol)
     # the default interval (EIV normal quantiles) in the new units
     lo, hi = post.interval(0.95)
     q = stats.norm.ppf(0.975)
