@@ -26,6 +26,7 @@ issue's public name), while ``bingham_bayes.tls.gtls`` etc. stay module attribut
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -538,11 +539,9 @@ def gtls(
         S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S, axis1=1, axis2=2)))
         return _gtls_rows(Ds, S, ws, X, rtol=rtol)
     S = _as_sigma(S_raw, n)
-    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     if method == "eig":
-        col_sq = np.einsum("ij,ij->j", X, X)
-        S = _drop_negligible_variances(S, col_sq, np.diagonal(S_raw))
-        return _gtls_data(X, S, rtol=rtol, col_sq=col_sq)
+        return _gtls_common(X, S, rtol=rtol)
+    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     # Gleser: TLS of the equilibrated, whitened data
     sc = 1.0 / np.sqrt(np.maximum(np.diagonal(S), np.finfo(float).tiny))
     try:
@@ -637,8 +636,27 @@ def _gtls_data(
     return _theta_from_t(res.vector, "GTLS", last_ratio=res.last_scaled)
 
 
+def _gtls_common(X: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
+    """GTLS of the (weighted, rescaled) data ``X`` for one validated covariance ``S``.
+
+    ``X`` may also be any square-root factor with the same ``X' X`` (e.g. the triangular
+    factor a posterior keeps): the answer depends on ``X' X`` only.
+    """
+    raw_diag = np.diagonal(S).copy()
+    S = np.ldexp(S, _linalg.pow2_exponent(raw_diag))
+    col_sq = np.einsum("ij,ij->j", X, X)
+    S = _drop_negligible_variances(S, col_sq, raw_diag)
+    return _gtls_data(X, S, rtol=rtol, col_sq=col_sq)
+
+
 def _gtls_eig(C: np.ndarray, S: np.ndarray, *, rtol: float) -> np.ndarray:
-    """GTLS from the Gram matrix ``C`` (for callers that hold no data)."""
+    """GTLS from the Gram matrix ``C`` (for callers that hold no data).
+
+    ``S`` is first rescaled by a power of two (exact), as :func:`gtls` does: the
+    equilibration of the pencil mixes noise variances with data norms, so its existence
+    test must not depend on the overall scale of ``S``.
+    """
+    S = np.ldexp(S, _linalg.pow2_exponent(np.diagonal(S)))
     try:
         res = _linalg.min_generalized_eig(C, S)
     except np.linalg.LinAlgError:
@@ -656,8 +674,32 @@ def _gtls_rows(
     """
     S_bar = np.einsum("n,nij->ij", w, S) / float(w.sum())
     theta0 = _gtls_data(X, S_bar, rtol=rtol)
-    res = _linalg.damped_newton(lambda th: _linalg.rows_ratio_derivatives(th, D, S, w), theta0)
-    if not res.converged or np.linalg.eigvalsh(-res.hess)[0] <= 0:
+
+    def fun(th):
+        return _linalg.rows_ratio_derivatives(th, D, S, w)
+
+    res = _linalg.damped_newton(fun, theta0)
+    # rows of very different noise (a near-exact row) defeat Newton's Hessian: polish as a
+    # sum of squares (_linalg.rows_least_squares), then let Newton confirm the point
+    x_ls, ls_ok = _linalg.rows_least_squares(res.x, D, S, w)
+    polished = False
+    if np.all(np.isfinite(x_ls)) and float(fun(x_ls)[0]) > res.value:
+        again = _linalg.damped_newton(fun, x_ls)
+        if again.value >= res.value:
+            res = again
+        if ls_ok and not res.converged:  # MINPACK's tolerances were met
+            res = dataclasses.replace(res, converged=True)
+        # there the Hessian's condition number is the ratio of the variances: its
+        # rounded eigenvalues cannot tell flat from steep
+        polished = ls_ok
+    u = _linalg.rows_infinite_mode(res.x, res.value, D, S, w)
+    if u is not None:
+        raise NoSolutionError(
+            "no GTLS solution: the heteroscedastic objective is as low as |theta| -> inf "
+            f"along the direction {np.array2string(u, precision=3)} (the best-fitting "
+            "hyperplane contains the output axis)"
+        )
+    if not res.converged or (not polished and np.linalg.eigvalsh(-res.hess)[0] <= 0):
         warnings.warn(
             "the heteroscedastic GTLS objective is flat or not concave at the solution "
             f"found (converged={res.converged}); the solution may not be unique",

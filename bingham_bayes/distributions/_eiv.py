@@ -226,7 +226,7 @@ def _k_matrix(t: np.ndarray, S: np.ndarray) -> np.ndarray:
     St = S @ t
     s = float(t @ St)
     g = St[:-1]
-    return (S[:-1, :-1] - np.outer(g, g) / s) / s
+    return (S[:-1, :-1] - np.outer(g / s, g)) / s  # g / s first: no underflow at tiny S
 
 
 def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
@@ -255,6 +255,7 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
         For a ``theta`` of the wrong shape or non-finite.
     """
     noise = _noise_model(posterior)
+    h_inv = None
     m = posterior.dim
     th = posterior.map() if theta is None else _as_theta(theta, m)
     t = _linalg.extend(th)
@@ -271,6 +272,8 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
         else:
             H = -_linalg.ratio_derivatives(th, posterior.Omega, posterior.Sigma, order=2)[2]
             C = n * _k_matrix(t, posterior.Sigma)
+            # H^-1 from the data's triangular factor (units-free; see _curvature_inverse)
+            h_inv = posterior._curvature_inverse(th)
     else:
         H = -_linalg.ratio_derivatives(th, posterior.Omega, np.eye(m + 1), order=2)[2]
         r = 1.0 + float(th @ th)
@@ -281,15 +284,18 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
         "C": 0.5 * (C + C.T),
         "prior": prior,
         "n_rows": n,
+        "_H_inv": h_inv,
     }
 
 
-def _check_pd(H: np.ndarray, what: str, theta: np.ndarray) -> None:
-    ev = np.linalg.eigvalsh(H)
-    if not ev[0] > 1e-12 * max(abs(ev[-1]), np.finfo(float).tiny):
+def _check_pd(H: np.ndarray, what: str, theta: np.ndarray, h_inv=None) -> None:
+    # unit-free: H equilibrated to a unit diagonal (or its factored form's middle matrix)
+    ev = _linalg.relative_min_eig(H) if h_inv is None else h_inv[1]
+    if not ev > 1e-12:
         raise EIVUnavailableError(
             f"the {what} at theta = {np.array2string(theta, precision=4)} is not positive "
-            f"definite (smallest eigenvalue {ev[0]:.3g}): the likelihood does not determine "
+            f"definite (smallest eigenvalue {ev:.3g} of H scaled to a unit diagonal): the "
+            "likelihood does not determine "
             "theta in some direction there, so no EIV (sandwich) covariance exists"
         )
 
@@ -299,9 +305,18 @@ def _fused(terms: dict) -> tuple[np.ndarray, np.ndarray]:
     th, H, C, prior = terms["theta"], terms["H"], terms["C"], terms["prior"]
     B = H + C
     if prior is None:
-        _check_pd(H, "likelihood curvature H (Laplace precision)", th)
-        Hi = _linalg.cholesky_inverse(H)
-        V = Hi + Hi @ C @ Hi
+        h_inv = terms.get("_H_inv")
+        _check_pd(H, "likelihood curvature H (Laplace precision)", th, h_inv)
+        Hi = _linalg.cholesky_inverse(H) if h_inv is None else h_inv[0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            V = Hi + Hi @ C @ Hi
+        if not np.all(np.isfinite(V)):
+            raise EIVUnavailableError(
+                f"the EIV covariance at theta = {np.array2string(th, precision=4)} "
+                f"overflows double precision (curvature variances up to "
+                f"{float(np.max(np.diag(Hi))):.3g}): the noise variance swamps the data, "
+                "which then do not locate theta at all"
+            )
         return th, 0.5 * (V + V.T)
     _check_pd(H, "likelihood curvature H (Laplace precision without the prior)", th)
     P, mu = prior.precision, prior.mean

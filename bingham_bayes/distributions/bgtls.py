@@ -28,12 +28,14 @@ measure, and maps back to a proper density of :math:`\theta` (:meth:`angular_log
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy import linalg
 
 from .. import _linalg, _validate
 from ..simulate import simulate_eiv  # noqa: F401 (re-exported: bingham_bayes.simulate_eiv)
@@ -41,10 +43,13 @@ from ..simulate import simulate_eiv  # noqa: F401 (re-exported: bingham_bayes.si
 # names, not the module: `bingham_bayes.tls` may be re-exported as the function
 from ..tls import (
     NonUniqueSolutionWarning,
+    NoSolutionError,
     _as_data,
     _as_sigma,
     _as_weights,
+    _gtls_common,
     _gtls_eig,
+    _pow2_rescaled,
     as_row_sigmas,
 )
 from . import _bgtls_input, _eiv, _fit_check, _interface
@@ -104,6 +109,32 @@ def conjugate_prior(samples: ArrayLike, *, weights: ArrayLike | None = None) -> 
 def _psd_sqrt(S: np.ndarray) -> np.ndarray:
     w, U = np.linalg.eigh(S)
     return U * np.sqrt(np.maximum(w, 0.0))
+
+
+def _triangular_factor(X: np.ndarray) -> np.ndarray:
+    """Upper-triangular ``R`` (n, n) with ``R' R = X' X``, by Householder QR of ``X``.
+
+    The posterior keeps it beside ``Omega`` so that its MAP is computed from the data, as
+    :func:`~bingham_bayes.tls.gtls` does, and never from the Gram matrix (whose rounding
+    squares the condition number of offset or badly scaled error-free columns).
+    """
+    n = X.shape[1]
+    if X.shape[0] == 0:
+        return np.zeros((n, n))
+    R = linalg.qr(X, mode="r", check_finite=False)[0][:n]
+    if R.shape[0] < n:
+        R = np.vstack([R, np.zeros((n - R.shape[0], n))])
+    return np.triu(R)
+
+
+def _infinite_mode_message(u: np.ndarray) -> str:
+    return (
+        "the flat-prior posterior has no finite mode: the kernel is as high as |theta| -> inf "
+        f"along the direction {np.array2string(u, precision=3)} (the best-fitting "
+        "hyperplane contains the output axis), so the MAP runs off to infinity and no "
+        "interval exists; give it a proper `prior` (a Normal), or more informative data "
+        "or noise variances"
+    )
 
 
 _check_t_sigma = _validate.check_t_sigma  # shared with the recursive estimators
@@ -207,6 +238,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         self._Omega = Om
         self._Sigma = S
         self._rows = None
+        self._R = None  # square-root factor of the data part (from_data / update)
 
     def _init(self, *, prior, n, neff, forgetting, m):
         if prior is not None:
@@ -234,6 +266,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         self._Omega = None
         self._Sigma = None
         self._rows = (D, S, w)
+        self._R = None
         return self
 
     # ------------------------------------------------------------------ construction
@@ -319,9 +352,14 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             For non-finite data, a noise of a shape that fits none of the forms (the
             message lists the valid shapes for this ``D``), negative variances, an
             indefinite or non-symmetric covariance (e.g. the thesis's eq. 7.27),
-            :math:`t^T\Sigma t = 0` for some :math:`\theta`, fewer rows than
-            parameters without a prior, a non-NSD :math:`\Phi_p`, :math:`\Phi_p` with
-            per-row noise, or ``forgetting`` outside (0, 1].
+            :math:`t^T\Sigma t = 0` for some :math:`\theta` (a zero output variance
+            said as such), fewer rows than parameters without a prior, a ``D`` that
+            looks transposed (few rows, many columns), a constant column of ``D``
+            (e.g. a column of ones) together with ``intercept=True``, a non-NSD
+            :math:`\Phi_p`, :math:`\Phi_p` with per-row noise, or ``forgetting``
+            outside (0, 1].
+        TypeError
+            If ``intercept`` is not a bool (``numpy.bool_`` accepted).
 
         Examples
         --------
@@ -341,6 +379,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        # argument checks, in order: the flags, the layout of D, the noise, the columns
+        intercept = _validate.as_bool(intercept, "intercept")
+
         from . import noise_scale as _ns
 
         _ns.check_option(noise_scale, scale_prior)
@@ -363,9 +404,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             )
         D = _as_data(D, min_rows=0)
         N, n = D.shape
+        _bgtls_input.check_transposed(D, Sigma, row_var, has_prior=prior is not None)
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
         if kind == "common":
             _check_t_sigma(S, "row_var" if row_var is not None else "Sigma")
+        _bgtls_input.check_layout(D, kind, S, intercept)
         if intercept:
             D = _bgtls_input.with_intercept_rows(D)
             S = _bgtls_input.with_intercept_sigma(S)
@@ -413,6 +456,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Omega = lam**N * Phi - 0.5 * _linalg.weighted_gram(D, w)
             out = cls(Omega, S, prior=normal, n_samples=N, effective_samples=neff, forgetting=lam)
             out._phi = lam**N * Phi if np.any(Phi) else None
+            # -Omega = R'R / 2: the prior's rows (a square root of -2 Phi) and the data's
+            rows = D if w is None else D * np.sqrt(w)[:, None]
+            if np.any(Phi):
+                rows = np.vstack([math.sqrt(lam**N) * _psd_sqrt(-2.0 * Phi).T, rows])
+            out._R = _triangular_factor(rows)
         out._intercept = bool(intercept)
         if noise_scale == "unknown":
             return _ns.UnknownScalePosterior(out, scale_prior=scale_prior)
@@ -489,6 +537,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             out._Omega = 0.5 * (Omega + Omega.T)
             out._Sigma = self._Sigma
             out._rows = None
+            out._R = None
+            if self._R is not None:
+                out._R = _triangular_factor(
+                    np.vstack([math.sqrt(decay) * self._R, D * np.sqrt(w_new)[:, None]])
+                )
             out._intercept = self._intercept
             phi = getattr(self, "_phi", None)
             out._phi = None if phi is None else decay * phi
@@ -730,12 +783,61 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         th = self.map() if theta is None else theta
         return -self.hess_log_kernel(th)
 
+    def _curvature_inverse(self, theta: np.ndarray) -> tuple[np.ndarray, float] | None:
+        r"""Inverse of the likelihood curvature :math:`H = -\nabla^2 f` at ``theta``.
+
+        From the triangular factor of the data (homoscedastic, built by :meth:`from_data`).
+        With :math:`-2\Omega = R^T R` and :math:`R_{11}` its leading m x m block,
+        :math:`H = R_{11}^T M R_{11}` where ``M`` is :math:`H` with the data's own
+        conditioning taken out (``M = I / b`` plus terms of rank <= 2 and the noise block);
+        so :math:`H^{-1} = R_{11}^{-1} M^{-1} R_{11}^{-T}` by triangular solves, never from
+        :math:`H` itself, whose rounding squares the condition number of offset or badly
+        scaled error-free columns. Returns ``(H^-1, min eig of M scaled to a unit
+        diagonal)``, or ``None`` where there is no factor or :math:`R_{11}` is singular.
+        """
+        if self._R is None:
+            return None
+        m = self._m
+        R = _pow2_rescaled(self._R)
+        kr = _linalg.pow2_exponent(self._R) - _linalg.pow2_exponent(R)  # R = 2^-kr R_user
+        R11 = R[:m, :m]
+        dg = np.abs(np.diagonal(R11))
+        if not np.all(dg > np.finfo(float).eps * max(float(np.max(np.abs(R))), 1e-300)):
+            return None
+        ks = _linalg.pow2_exponent(np.diagonal(self._Sigma))
+        S = np.ldexp(self._Sigma, ks)  # f is homogeneous of degree -1 in Sigma
+        t = _linalg.extend(theta)
+        u = R @ t
+        a = -0.5 * float(u @ u)
+        St = S @ t
+        b = float(t @ St)
+        p = -0.5 * u[:m]  # R11^-T g_Omega, g_Omega = (Omega t)_{1:m} = -R11' u_{1:m} / 2
+        q = linalg.solve_triangular(R11, St[:m], trans="T")
+        G = linalg.solve_triangular(R11, _psd_sqrt(S[:m, :m]), trans="T")
+        M = (
+            np.eye(m) / b
+            + 4.0 * (np.outer(p, q) + np.outer(q, p)) / b**2
+            - 8.0 * a * np.outer(q, q) / b**3
+            + 2.0 * a * (G @ G.T) / b**2
+        )
+        M = 0.5 * (M + M.T)
+        rel = _linalg.relative_min_eig(M)
+        if not rel > 0:
+            return None, rel
+        X = linalg.solve_triangular(R11, _linalg.cholesky_inverse(M))
+        Hi = linalg.solve_triangular(R11, X.T)
+        # undo the exact rescalings: H was computed for 2^kr R and 2^ks Sigma
+        Hi = np.ldexp(0.5 * (Hi + Hi.T), 2 * kr - ks)
+        return Hi, rel
+
     # ------------------------------------------------------------------ point estimate
     @functools.cached_property
     def _map(self) -> np.ndarray:
         m = self._m
         if self._rows is None:
             if self._prior is None:
+                if self._R is not None:  # from the data, as gtls: no Gram matrix
+                    return _gtls_common(_pow2_rescaled(self._R), self._Sigma, rtol=1e-10)
                 return _gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
             theta0 = None
             if np.any(self._Omega):
@@ -773,6 +875,26 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             res = _linalg.damped_newton(fun, np.asarray(x0, dtype=np.float64))
             if best is None or res.value > best.value:
                 best = res
+        if self._rows is not None:
+            # rows of very different noise (a near-exact row) make the Hessian too
+            # ill-conditioned for Newton: polish as a sum of squares (see
+            # _linalg.rows_least_squares), then let Newton confirm the point
+            D, S, w = self._rows
+            q = self._prior
+            root = None if q is None else np.linalg.cholesky(q.precision).T
+            x_ls, ls_ok = _linalg.rows_least_squares(
+                best.x, D, S, w, prior_root=root, prior_mean=None if q is None else q.mean
+            )
+            if np.all(np.isfinite(x_ls)) and float(self._derivs(x_ls, 0)[0]) > best.value:
+                polished = _linalg.damped_newton(fun, x_ls)
+                if polished.value >= best.value:
+                    best = polished
+                if ls_ok and not best.converged:  # MINPACK's tolerances were met
+                    best = dataclasses.replace(best, converged=True)
+            if q is None:
+                u = _linalg.rows_infinite_mode(best.x, best.value, D, S, w)
+                if u is not None:
+                    raise NoSolutionError(_infinite_mode_message(u))
         if not best.converged:
             warnings.warn(
                 f"the damped Newton MAP search stopped after {best.iterations} steps without "
@@ -797,7 +919,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         Raises
         ------
         NoSolutionError
-            If the GTLS problem has no solution and there is no Normal prior.
+            If the GTLS problem has no solution and there is no Normal prior; for
+            per-row covariances also when the kernel is as high at infinity as at the
+            best finite point found (its limit along the MAP's direction or the best
+            vertical hyperplane's, within a relative 1e-8): the flat-prior posterior
+            then has no finite mode, and the message names the remedy, a proper prior.
 
         Warns
         -----
@@ -887,6 +1013,15 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             If the precision at the MAP is not positive definite (a flat direction:
             the data do not determine theta).
         """
+        if self._prior is None:
+            # from the data's triangular factor where there is one: the covariance does
+            # not depend on the units or offsets of error-free columns
+            inv = self._curvature_inverse(self._map)
+            if inv is not None and inv[0] is not None:
+                try:
+                    return Normal(self._map, inv[0])
+                except ValueError:
+                    pass  # the message below, from the precision itself
         P = -self._derivs(self._map, 2)[2]
         try:
             return Normal.from_precision(self._map, P)

@@ -162,7 +162,7 @@ class BTLSPosterior:
         from . import noise_scale as _ns
 
         _ns.check_option(noise_scale, scale_prior)
-        if intercept:
+        if _validate.as_bool(intercept, "intercept"):
             _c.refuse_intercept("BTLSPosterior")
         s2 = _c.noise_var(noise_var)
         Om, N = _c.data_matrix(D, s2, "BTLSPosterior")

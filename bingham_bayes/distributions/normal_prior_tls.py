@@ -153,7 +153,7 @@ class NormalPriorTLSPosterior(ExactQuadrature):
         from . import noise_scale as _ns
 
         _ns.check_option(noise_scale, scale_prior)
-        if intercept:
+        if _validate.as_bool(intercept, "intercept"):
             _c.refuse_intercept("NormalPriorTLSPosterior")
         if prior is not None:
             if prior_mean is not None or prior_cov is not None:
