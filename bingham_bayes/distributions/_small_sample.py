@@ -123,7 +123,16 @@ def dof(posterior) -> float:
     if noisy.size == 0 or not np.isfinite(n) or n <= m:
         return math.inf
     Mj = M[np.ix_(noisy, noisy)]
-    if exact.size:
+    R = getattr(posterior, "_R", None)  # R'R = -2 Omega (BGTLSPosterior, common Sigma)
+    if exact.size and R is not None and posterior._EIV_NOISE == "sigma" and not (
+        posterior.heteroscedastic
+    ):
+        # the Schur complement from a QR of the data's factor, exact columns first: the
+        # Gram matrix of offset or badly scaled error-free columns loses their digits
+        R2 = np.linalg.qr(R[:, np.concatenate([exact, noisy])], mode="r")
+        R22 = R2[exact.size :, exact.size :]
+        Mj = R22.T @ R22 / n
+    elif exact.size:
         Me = M[np.ix_(exact, exact)]
         Mje = M[np.ix_(noisy, exact)]
         try:

@@ -6,11 +6,13 @@ Reference: the same posterior in the original units, mapped by the exact linear 
 parameters; and :func:`bingham_bayes.tls.gtls` on the transformed data.
 """
 
+import math
+
 import numpy as np
 import pytest
 from scipy import stats
 
-from bingham_bayes.approx.eiv import eiv_normal, eiv_terms
+from bingham_bayes.approx.eiv import eiv_covariance, eiv_normal, eiv_terms
 from bingham_bayes.distributions.bgtls import BGTLSPosterior
 from bingham_bayes.tls import gtls
 
@@ -40,8 +42,11 @@ def test_error_free_column_units_and_offset(a, c):
     post = BGTLSPosterior.from_data(D, SIGMA)
     # y = tx x + tz z + t1 = tx x + (tz / a) z' + (t1 - c tz / a): theta' = T theta
     T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0 / a, 0.0], [0.0, -c / a, 1.0]])
-    ref = eiv_normal(base)
-    mu, cov = T @ ref.mean, T @ ref.cov @ T.T
+    # the first-order EIV covariance transforms with T; the default interval's
+    # small-sample correction scales each coordinate by its own quantile (an error-free
+    # coefficient's mix of normal and t parts changes with the parametrisation), so only
+    # the noisy coefficient's default interval is compared across units below
+    mu, cov = T @ base.map(), T @ eiv_covariance(base) @ T.T
     sd = np.sqrt(np.diag(cov))
     # the data carry an absolute rounding of eps |z'| per entry: relative to the spread of
     # z that is eps * kappa; the reduction by QR adds a small multiple of it
@@ -49,18 +54,19 @@ def test_error_free_column_units_and_offset(a, c):
     tol = 2e-13 + 30 * EPS * kappa  # 2e-13: the round-off of the base problem itself
     np.testing.assert_array_less(np.abs(post.map() - mu) / sd, tol)
     np.testing.assert_array_less(np.abs(post.map() - gtls(D, SIGMA)) / sd, tol)
-    got = eiv_normal(post)
-    np.testing.assert_array_less(np.abs(got.cov - cov) / np.outer(sd, sd), tol)
+    got = eiv_covariance(post)
+    np.testing.assert_array_less(np.abs(got - cov) / np.outer(sd, sd), tol)
     # the Laplace approximation (the exact posterior of the noise-free block) likewise
     lap, lap0 = post.laplace(), base.laplace()
     lcov = T @ lap0.cov @ T.T
     lsd = np.sqrt(np.diag(lcov))
     np.testing.assert_array_less(np.abs(lap.cov - lcov) / np.outer(lsd, lsd), tol)
-    # the default interval (EIV normal quantiles) in the new units
+    # the default interval of the noisy coefficient (T leaves it as it is) in the new units
     lo, hi = post.interval(0.95)
-    q = stats.norm.ppf(0.975)
-    np.testing.assert_array_less(np.abs(lo - (mu - q * sd)) / sd, tol + 1e-14)
-    np.testing.assert_array_less(np.abs(hi - (mu + q * sd)) / sd, tol + 1e-14)
+    lo0, hi0 = base.interval(0.95)
+    sd0 = math.sqrt(eiv_normal(base).cov[0, 0])
+    np.testing.assert_array_less(abs(lo[0] - lo0[0]) / sd0, tol + 1e-14)
+    np.testing.assert_array_less(abs(hi[0] - hi0[0]) / sd0, tol + 1e-14)
 
 
 @pytest.mark.parametrize("scale", [1e-25, 1e-100, 1e-200])
@@ -78,10 +84,10 @@ def test_overall_scale_of_the_variances(scale):
     terms = eiv_terms(base)
     Hi = np.linalg.inv(terms["H"])
     ref = scale * Hi + scale**2 * Hi @ terms["C"] @ Hi
-    got = eiv_normal(post)
-    np.testing.assert_allclose(got.cov, ref, rtol=1e-11)
+    np.testing.assert_allclose(eiv_covariance(post), ref, rtol=1e-11)
+    # the default interval: normal quantiles of the (small-sample corrected) EIV normal
     lo, hi = post.interval(0.95)
-    half = stats.norm.ppf(0.975) * np.sqrt(np.diag(ref))
+    half = stats.norm.ppf(0.975) * np.sqrt(np.diag(eiv_normal(post).cov))
     # endpoints are the MAP +- half: exact to the rounding of MAP + half
     atol = 4 * EPS * np.max(np.abs(post.map()))
     np.testing.assert_allclose(hi - lo, 2 * half, rtol=1e-9, atol=atol)
