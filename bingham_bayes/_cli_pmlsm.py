@@ -20,10 +20,9 @@ import numpy as np
 from .cli import CLIError
 
 PARAM_NAMES = ("L_d", "L_q", "R", "Psi_PM")
-# below this many identification samples the intervals were measured too narrow on
-# simulated Tab. 7.1 records (flat prior, 10 seeds: coverage of L_d, L_q 0-0.7 at 20-1,000
-# samples, 0.9-1.0 at 3,000; python benchmarks/bench_pmlsm_short.py)
-SHORT_RECORD = 3000
+#: Layout of summary.json: 2 adds ``schema_version``, ``checks`` and ``noise_scale`` (the
+#: record checked against its noise model); 1 was the unversioned layout before.
+SCHEMA_VERSION = 2
 
 
 # ---------------------------------------------------------------------- priors
@@ -166,7 +165,8 @@ def _surrogate_reason(res, n: int) -> str | None:
 
 
 def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every: int,
-              joint: bool, progress: bool, source: str) -> _Identified:  # fmt: skip
+              joint: bool, progress: bool, source: str, allow_inconsistent: bool = False,
+              noise_scale: str = "given") -> _Identified:  # fmt: skip
     """Run :func:`bingham_bayes.pmlsm.identify` (the command line's only call of it).
 
     The online posterior is the result; the joint posterior of both equations comes with
@@ -177,7 +177,8 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     from .pmlsm.identify import identify
 
     kw = {"prior": prior.normal, "forgetting": forgetting, "form": form,
-          "record_every": record_every}  # fmt: skip
+          "record_every": record_every, "allow_inconsistent": allow_inconsistent,
+          "noise_scale": noise_scale}  # fmt: skip
     n = len(rec)
     cb, close = _progress_bar(n, progress)
     t0 = time.perf_counter()
@@ -195,6 +196,9 @@ def _explain_failure(exc: ValueError, prior: _Prior) -> str:
     """Return the package's message with its argument names replaced by the options'."""
     msg = str(exc)
     msg = msg.replace("`noise_cov`", "the noise covariance (--noise-cov or the file's)")
+    msg = msg.replace("allow_inconsistent=True", "--allow-inconsistent")
+    msg = msg.replace("(noise_scale='estimate', --estimate-noise-scale)",
+                      "(--estimate-noise-scale)")
     if prior.normal is None:
         msg = msg.replace(
             "pass a proper `prior`",
@@ -238,7 +242,9 @@ def _validate_theta(theta, rec_val, skip: int):
 def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, output: Path,
                         plots: bool, validate: bool, split: float, progress: bool,
                         record_every: int, joint: bool, source: str,
-                        provenance: dict) -> dict:  # fmt: skip
+                        provenance: dict, allow_inconsistent: bool = False,
+                        noise_scale: str = "given") -> dict:  # fmt: skip
+    from .pmlsm import checks as pmchecks
     from .pmlsm.identify import summarize
 
     n = len(rec)
@@ -255,11 +261,12 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         rec_id, rec_val = rec, None
     ident = _identify(rec_id, prior=prior, forgetting=forgetting, form=form,
                       record_every=record_every, joint=joint, progress=progress,
-                      source=source)  # fmt: skip
+                      source=source, allow_inconsistent=allow_inconsistent,
+                      noise_scale=noise_scale)  # fmt: skip
     res = ident.result
     summary: dict = summarize(res.posterior, ident.joint)
     truth = None if rec.params is None else rec.params.theta
-    out: dict = {**summary}
+    out: dict = {"schema_version": SCHEMA_VERSION, **summary}
     q1, q2 = res.surrogates
     out["prior"] = prior.to_json()
     out["joint"] = {
@@ -280,17 +287,8 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         "surrogates_note": _surrogate_reason(res, len(rec_id)),
     }  # fmt: skip
     out["run"] = provenance
-    notes = []
-    if res.posterior.mean[0] <= 0 or res.posterior.mean[1] <= 0:
-        notes.append("the MAP has a non-positive inductance, which no motor has: the record "
-                     "is too short or too weakly excited for its noise, and the intervals "
-                     "of such a result are not to be trusted")  # fmt: skip
-    if len(rec_id) < SHORT_RECORD:
-        notes.append(f"{len(rec_id)} identification samples are few: the intervals rest on "
-                     "large-sample theory and were measured too narrow on records of fewer "
-                     f"than about {SHORT_RECORD} samples of the Tab. 7.1 motor (a few voltage "
-                     "steps); a longer record makes them trustworthy")  # fmt: skip
-    out["notes"] = notes
+    checks = list(res.checks)
+    out["noise_scale"] = res.noise_scale
     if truth is not None:
         out["truth"] = dict(zip(PARAM_NAMES, truth.tolist(), strict=True))
     v_map = None
@@ -312,8 +310,17 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
             if key == "mse_map":
                 v_map = vr
         out["validation"] = val
+        checks.append(pmchecks.check_validation(
+            val["mse_map"], rec.noise_cov, samples=len(rec_val) - skip))  # fmt: skip
     else:
         out["validation"] = None
+    out["checks"] = [c.to_json() for c in checks]
+    out["notes"] = [_note(c) for c in checks if c.failed]
+    try:
+        pmchecks.raise_if_gross(checks[-1:], allow=allow_inconsistent,
+                                option="--allow-inconsistent")  # fmt: skip
+    except ValueError as exc:
+        raise CLIError(f"{source}: {exc}") from None
     try:
         out["plots"] = _write_outputs(out, res, truth, rec_val, v_map, output, plots)
     except OSError as exc:
@@ -321,6 +328,13 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         raise CLIError(f"--output {output}: cannot write {what} ({exc.strerror or exc}); "
                        "the folder is as it was") from None  # fmt: skip
     return out
+
+
+def _note(check) -> str:
+    """Return a failed check as one plain-words line: name, message, measured, expected."""
+    m = "" if check.measured is None else f"; measured {check.measured:.4g}"
+    return (f"check {check.name} ({check.severity}): {check.message} (expected: "
+            f"{check.expected}{m})")
 
 
 def _write_outputs(out: dict, res, truth, rec_val, v_map, output: Path, plots: bool) -> list:

@@ -85,6 +85,15 @@ prior (--prior):
   FILE       a normal prior from a JSON file {"mean": [4 numbers], "cov": [[4 x 4]] or
              [4 variances]} or an NPZ file with the arrays mean and cov (SI units).
   --prior-mean and --prior-cov together give a normal prior on the command line.
+
+checks: the record is checked against its noise model and units once, after the
+identification (residuals of each voltage equation against the noise covariance, the
+noise of each channel, the position range, the t column against T_s, the metadata's
+format and version, the two equations' agreement, positive MAPs, the time scale, the
+prior against the data, the validation MSE against the noise floor). A failed check is
+a note in the output and in summary.json ("checks", "notes"); a gross inconsistency
+(p < 1e-6, a factor over 10 between measured and modelled noise, a pure-noise record)
+is refused with exit status 2 naming the check, unless --allow-inconsistent is given.
 """
 
 
@@ -416,6 +425,8 @@ def _pmlsm_identify(args: argparse.Namespace) -> int:
         plots=not args.no_plots, validate=validate, split=args.validation_split,
         progress=not args.no_progress, record_every=args.record_every, joint=not args.no_joint,
         source=str(path), provenance=_provenance(args.argv, seeds),
+        allow_inconsistent=args.allow_inconsistent,
+        noise_scale="estimate" if args.estimate_noise_scale else "given",
     )  # fmt: skip
     print(f"prior: {prior.description}")
     pmcli.print_table(summary, None if rec.params is None else rec.params.theta)
@@ -531,6 +542,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="use every sample for identification, no validation")
     idf.add_argument("--no-joint", action="store_true", help="skip the joint/sandwich posterior")
     idf.add_argument("--no-progress", action="store_true")
+    # record checks and the noise scale (bingham_bayes.pmlsm.checks / .noise_scale)
+    idf.add_argument("--allow-inconsistent", action="store_true",
+                     help="identify a record that grossly contradicts its noise model or "
+                     "units anyway (the failed checks stay in the output as notes)")
+    idf.add_argument("--estimate-noise-scale", action="store_true",
+                     help="estimate the scale of each voltage equation's noise covariance "
+                     "from the record (the noise covariance is then known only up to a "
+                     "factor) and widen or narrow the intervals accordingly")
     idf.set_defaults(func=_pmlsm_identify)
     return parser
 

@@ -411,7 +411,7 @@ def test_closed_pipe_is_not_a_traceback(monkeypatch):
 
 
 def test_negative_numbers_in_exponent_notation_are_values(simulated, tmp_path):
-    cov = np.diag([12.0, 12.0, 0.05, 0.05, 1e-4])
+    cov = np.diag([0.12, 0.12, 5e-4, 5e-4, 1e-6])  # the record's noise (1/100 of eq. 7.25)
     cov[0, 1] = cov[1, 0] = -1e-3  # '-1e-3' must not be taken for an option
     out = tmp_path / "o"
     entries = [repr(x) for x in cov.ravel().tolist()]
@@ -532,7 +532,7 @@ def test_short_records_write_both_posteriors_and_say_they_are_short(short_record
                        "--no-plots", "--prior", prior])  # fmt: skip
             assert rc == 0, capsys.readouterr().err
             text = capsys.readouterr().out
-            assert "identification samples are few" in text
+            assert "check large_sample" in text  # the intervals are in the weak regime
             summary = json.loads((out / "summary.json").read_text())
             assert summary["joint"]["formed"] is True and summary["joint"]["reason"] is None
             for name in KEYS:

@@ -22,6 +22,8 @@ the posteriors and the plots live in :mod:`.estimator`, :mod:`.sandwich` and
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -31,6 +33,9 @@ from numpy.typing import ArrayLike
 
 from .. import _callable_module
 from ..distributions.normal import Normal
+from . import checks as ck
+from . import noise_scale as ns
+from . import sandwich
 from .estimator import BACKENDS, PMLSMRGTLS, Trajectory, _record_every
 from .model import CHANNELS, MeasurementRecord, PMLSMParams
 from .plots import plot_surrogates, plot_trajectory
@@ -104,6 +109,13 @@ class IdentificationResult:
         The synthesized-measurement covariances used.
     n_skipped : int
         Non-finite samples skipped.
+    checks : tuple of Check
+        The record checked against its noise model and units
+        (:mod:`~bingham_bayes.pmlsm.checks`); empty with ``checks=False``.
+    noise_scale : dict or None
+        With ``noise_scale="estimate"``: per equation (``"eq1"``, ``"eq2"``) the
+        estimated factor on the noise covariance (``scale``), its 95% ``interval`` and
+        degrees of freedom ``dof``; ``None`` otherwise.
 
     Examples
     --------
@@ -141,6 +153,13 @@ class IdentificationResult:
     Sigma_1: np.ndarray
     Sigma_2: np.ndarray
     n_skipped: int
+    checks: tuple = ()
+    noise_scale: dict | None = None
+
+    @property
+    def notes(self) -> list[str]:
+        """Plain-words messages of the failed checks (notes and allowed errors)."""
+        return [c.message for c in self.checks if c.failed]
 
     def summary(self) -> dict[str, dict[str, Any]]:
         """Per-parameter ``map``, ``sd``, ``interval95`` (SI) of the online and joint posteriors.
@@ -199,6 +218,9 @@ def identify(
     joint: bool = True,
     chunk: int = 20_000,
     progress: Callable[[int], None] | None = None,
+    checks: bool = True,
+    allow_inconsistent: bool = False,
+    noise_scale: Literal["given", "estimate"] = "given",
 ) -> IdentificationResult:
     r"""Run PMLSM-RGTLS over a whole record (streaming internally).
 
@@ -242,6 +264,21 @@ def identify(
         Samples per kernel call (between ``progress`` callbacks).
     progress : callable, optional
         Called with the number of samples done after every chunk.
+    checks : bool, optional
+        Check the record against its noise model and units (default): the raw samples
+        before the work, the result after it, once per record
+        (:mod:`~bingham_bayes.pmlsm.checks`); failed checks are in ``result.checks``
+        and ``result.notes``.
+    allow_inconsistent : bool, optional
+        Return a result even when a check finds a gross inconsistency (p below 1e-6,
+        a factor over 10 between measured and modelled noise, a pure-noise record);
+        default ``False``: raise :class:`~bingham_bayes.pmlsm.checks.InconsistentRecordError`.
+    noise_scale : {"given", "estimate"}, optional
+        ``"given"`` (default): the noise covariance is taken as it is. ``"estimate"``:
+        its scale is estimated per voltage equation from the residuals
+        (:mod:`~bingham_bayes.pmlsm.noise_scale`) and the posteriors are re-formed with
+        it (the MAPs do not change, the intervals widen or narrow); the estimate and its
+        interval are in ``result.noise_scale``.
 
     Returns
     -------
@@ -305,6 +342,8 @@ def identify(
             ) from exc
     if noise_cov is None:
         raise ValueError("`noise_cov` is required (the data do not give it)")
+    if noise_scale not in ("given", "estimate"):
+        raise ValueError(f"`noise_scale` must be 'given' or 'estimate'; got {noise_scale!r}")
     if isinstance(prior, str):
         if prior != "table_7_1":
             raise ValueError(f"`prior` must be a Normal, None or 'table_7_1'; got {prior!r}")
@@ -323,6 +362,11 @@ def identify(
     sc, T_s, pole_pitch, noise = record_covariances(
         noise_cov, data if isinstance(data, MeasurementRecord) else sig, T_s=T_s,
         pole_pitch=pole_pitch, form=form, sig=sig)
+    found: list = []
+    if checks:
+        found = ck.check_signals(sig, noise, T_s=T_s, pole_pitch=pole_pitch,
+                                 origin=getattr(data, "origin", None))  # fmt: skip
+        ck.raise_if_gross(found, allow=allow_inconsistent)
     est = PMLSMRGTLS(sc.Sigma_1, sc.Sigma_2, noise_cov=noise, T_s=T_s, pole_pitch=pole_pitch,
                      prior=prior, theta0=theta0, form=form, forgetting=forgetting,
                      nonfinite=nonfinite, backend=backend)  # fmt: skip
@@ -344,17 +388,47 @@ def identify(
             "flat prior the record must inform every parameter; pass a proper `prior` or use "
             "a longer, more strongly excited record"
         ) from None
+    la = est.lag_aware
+    scales = None
+    if noise_scale == "estimate":
+        scales = {}
+        for eq, th, S, H, Jj in ((1, la.theta_1, sc.Sigma_1, la.H_1, la.J[:3, :3]),
+                                 (2, la.theta_2, sc.Sigma_2, la.H_2, la.J[3:, 3:])):  # fmt: skip
+            st = ck.residual_statistics(
+                sig, th, eq, Sigma=S, noise_cov=noise, T_s=T_s, pole_pitch=pole_pitch,
+                form=form, forgetting=est.forgetting,
+                fit_correction=ck._fit_correction(H, Jj, th, S))  # fmt: skip
+            c = st["scale"]
+            if not (math.isfinite(c) and c > 0):
+                raise ValueError(f"the noise scale of voltage equation {eq} cannot be "
+                                 f"estimated from {st['rows']} rows")  # fmt: skip
+            scales[f"eq{eq}"] = {"scale": c, "interval": list(ns.scale_interval(st)),
+                                 "dof": st["dof"]}  # fmt: skip
+        la = ns.rescaled_lag_aware(est, scales["eq1"]["scale"], scales["eq2"]["scale"])
+        try:
+            post = sandwich.online_posterior(la, prior)
+        except ValueError as exc:
+            raise ValueError(f"the online posterior cannot be formed with the estimated "
+                             f"noise scale ({exc})") from None  # fmt: skip
     joint_post, joint_error = None, None
     if joint:
         try:
-            joint_post = est.joint_posterior
+            joint_post = sandwich.joint_posterior(la, prior)
         except ValueError as exc:
             joint_error = f"the joint posterior could not be formed after {est.n_rows} rows: {exc}"
-    return IdentificationResult(
+    surrogates = est.surrogates if scales is None else (la.surrogate(1), la.surrogate(2))
+    result = IdentificationResult(
         posterior=post, joint=joint_post, joint_error=joint_error,
-        laplace=est.laplace_posterior, surrogates=est.surrogates, trajectory=traj,
+        laplace=est.laplace_posterior, surrogates=surrogates, trajectory=traj,
         estimator=est, Sigma_1=sc.Sigma_1, Sigma_2=sc.Sigma_2, n_skipped=est.n_skipped,
+        noise_scale=scales,
     )  # fmt: skip
+    if checks:
+        found += ck.check_identification(result, sig, prior=prior, lag_aware=la,
+                                         scale_estimated=scales is not None)  # fmt: skip
+        result = dataclasses.replace(result, checks=tuple(found))
+        ck.raise_if_gross(found, allow=allow_inconsistent)
+    return result
 
 
 # ``bingham_bayes.pmlsm.identify(...)`` calls :func:`identify` and stays this module.

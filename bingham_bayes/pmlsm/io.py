@@ -49,6 +49,7 @@ import json
 import math
 import zipfile
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,7 @@ from .model import (
 )
 
 __all__ = [
+    "FileOrigin",
     "MissingMetadataError",
     "TRUTH_COLUMNS",
     "units",
@@ -77,6 +79,34 @@ __all__ = [
 TRUTH_COLUMNS: tuple[str, ...] = tuple(f"{c}_true" for c in CHANNELS) + ("v_true",)
 _FORMAT = "bingham-bayes pmlsm record"
 _VERSION = 1
+
+
+@dataclass(frozen=True)
+class FileOrigin:
+    """What a record's file said beyond the signals (kept for the record checks).
+
+    Attributes
+    ----------
+    source : str
+        The file.
+    t : numpy.ndarray or None
+        The file's ``t`` column [s] (``None`` without one).
+    T_s_from : {"argument", "metadata", "t column"}
+        Where the record's ``T_s`` came from.
+    metadata : dict
+        The metadata's ``format``, ``version`` and ``T_s`` as stored (keys absent
+        where the file has none).
+    """
+
+    source: str
+    t: np.ndarray | None
+    T_s_from: str
+    metadata: dict
+
+    def slice(self, s: slice) -> FileOrigin:
+        """Return this origin with the ``t`` column restricted to the samples ``s``."""
+        return FileOrigin(self.source, None if self.t is None else self.t[s], self.T_s_from,
+                          self.metadata)  # fmt: skip
 
 
 class MissingMetadataError(ValueError):
@@ -391,7 +421,9 @@ def _build(
     meta_source: str | None = None,
 ) -> MeasurementRecord:
     T = T_s if T_s is not None else meta.get("T_s")
+    T_from = "argument" if T_s is not None else "metadata"
     if T is None and "t" in cols and cols["t"].shape[0] >= 2:
+        T_from = "t column"
         dt = np.diff(cols["t"])
         T = float(np.mean(dt))
         if not np.allclose(dt, T, rtol=1e-6, atol=0.0):
@@ -416,6 +448,8 @@ def _build(
             noise_cov=noise_cov if noise_cov is not None else meta.get("noise_cov"),
             params=None if params is None else params_from_dict(params),
             truth=truth,
+            origin=FileOrigin(source, cols.get("t"), T_from,
+                              {k: meta[k] for k in ("format", "version", "T_s") if k in meta}),
         )
     except (ValueError, TypeError) as exc:
         msg = str(exc)

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -498,6 +498,12 @@ class MeasurementRecord:
         True motor parameters of a simulation.
     truth : Truth, optional
         Noise-free signals of a simulation.
+    origin : object, optional
+        What the file a record was read from said beyond the signals (its ``t`` column,
+        the metadata's ``format`` / ``version`` / ``T_s``): a
+        :class:`~bingham_bayes.pmlsm.io.FileOrigin`, set by the readers of
+        :mod:`~bingham_bayes.pmlsm.io` and used by the record checks of
+        :mod:`~bingham_bayes.pmlsm.checks`; ``None`` otherwise. Not compared.
 
     Raises
     ------
@@ -536,6 +542,7 @@ class MeasurementRecord:
     noise_cov: np.ndarray | None = None
     params: Params | None = None
     truth: Truth | None = field(default=None, repr=False)
+    origin: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_s", _positive(self.T_s, "T_s"))
@@ -616,6 +623,7 @@ class MeasurementRecord:
             noise_cov=self.noise_cov,
             params=self.params,
             truth=truth,
+            origin=None if self.origin is None else self.origin.slice(s),
         )
 
 

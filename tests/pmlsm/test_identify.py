@@ -102,8 +102,10 @@ def test_noise_free_recovery_within_discretisation_error():
     r = _record(10001, 0.0, 5)
     model_noise = 1e-6 * TABLE_7_1_NOISE_COV  # a non-singular Sigma for the B-GTLS model
     for form, lo in (("midpoint", None), ("euler", 0.005)):
+        # a noise-free record contradicts any noise model: the checks say so, allowed here
         res = identify(r, noise_cov=model_noise, form=form, record_every=0, prior=None,
-                       theta0=1.5 * THETA)  # fmt: skip
+                       theta0=1.5 * THETA, allow_inconsistent=True)  # fmt: skip
+        assert "channel_noise" in [c.name for c in res.checks if c.severity == "error"]
         # the discretisation error of the form: batch GTLS on the noise-free rows
         D1, D2 = synthesize(r, form=form)
         sc = synthesized_covariance(model_noise, r, form=form)
@@ -155,7 +157,8 @@ def test_rotary_pmsm_noise_free_recovery():
     r = simulate(p, u, T_s=1e-4, noise_cov=None)
     model = np.diag([1e-6, 1e-6, 1e-8, 1e-8, 1e-10])
     prior = Normal(1.3 * p.theta, np.diag((0.3 * p.theta) ** 2))
-    res = identify(r, noise_cov=model, prior=prior, record_every=0)
+    res = identify(r, noise_cov=model, prior=prior, record_every=0,
+                   allow_inconsistent=True)  # noise-free: the checks say so
     assert r.position_unit == "rad" and r.pole_pitch == pytest.approx(np.pi / 4)
     np.testing.assert_allclose(res.posterior.mean, p.theta, rtol=1e-3)  # measured: 5e-5
 

@@ -1,0 +1,188 @@
+"""False-note rates of the record checks on clean records, and the estimated noise scale.
+
+Tab. 7.1 motor, the thesis's input (voltages N(0, 10 I) held 17.24 ms), 20,000-sample
+records identified as ``bingham-bayes pmlsm identify`` does (the first 70% identify with
+a flat prior, the last 30% validate), at 1/10 and 1 of the eq. 7.25 noise:
+
+- per check, the fraction of clean records on which it fails (a false note; the
+  ``large_sample`` note is reported too, but it is no consistency test: it says the
+  intervals are in the regime where they are too narrow);
+- the residual checks' p-values (uniform under a calibrated null: the fraction below
+  0.05 / 0.01 and a Kolmogorov-Smirnov p-value);
+- ``prior_distance`` with a prior drawn around the truth, N(theta + e, diag((0.2
+  theta)^2)), e from the same normal (compatible by construction);
+- the noise scale: on the first ``--scale-records`` records at 1/10 noise, identified
+  with the noise covariance times 1/4 and 4: whether the checks flag it without
+  ``noise_scale="estimate"`` and the 95% coverage with it.
+
+Usage::
+
+    python benchmarks/bench_pmlsm_checks.py [--records 300] [--scale-records 200]
+    # -> benchmarks/results/bench_pmlsm_checks.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from bingham_bayes import pmlsm
+from bingham_bayes.distributions.normal import Normal
+from bingham_bayes.pmlsm import checks as ck
+
+OUT = Path(__file__).resolve().parent / "results" / "bench_pmlsm_checks.json"
+Z95 = 1.959963984540054
+
+
+def record(seed: int, samples: int, noise: float):
+    rng = np.random.default_rng(seed)
+    u = pmlsm.prgs(samples, T_s=pmlsm.TABLE_7_1_T_S, T_u=17.24e-3, rng=rng)
+    return pmlsm.simulate(pmlsm.PMLSMParams.table_7_1(), u, T_s=pmlsm.TABLE_7_1_T_S,
+                          noise_cov=noise * pmlsm.TABLE_7_1_NOISE_COV, rng=rng)  # fmt: skip
+
+
+def _wilson(k: int, n: int) -> list[float]:
+    """95% Wilson interval of a proportion k / n."""
+    if n == 0:
+        return [float("nan"), float("nan")]
+    p, z = k / n, Z95
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return [float(c - h), float(c + h)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--records", type=int, default=300)
+    ap.add_argument("--scale-records", type=int, default=200)
+    ap.add_argument("--samples", type=int, default=20_000)
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
+    args = ap.parse_args()
+    theta = pmlsm.PMLSMParams.table_7_1().theta
+    load0 = os.getloadavg()
+    t_start = time.perf_counter()
+    n_id = int(round(args.samples * 0.7))
+    cells = []
+    scale_rows = {0.25: [], 4.0: []}
+    for noise in args.noise:
+        fails: dict[str, int] = {}
+        ran: dict[str, int] = {}
+        pvals = {"residual_eq1": [], "residual_eq2": [], "equations_agree": [],
+                 "prior_distance": []}  # fmt: skip
+        cover = []
+        t_checks = []
+        rng = np.random.default_rng(12345)
+        for k in range(args.records):
+            rec = record(10_000 + k, args.samples, noise)
+            rid, rval = rec.slice(0, n_id), rec.slice(n_id, None)
+            res = pmlsm.identify(rid, record_every=0, allow_inconsistent=True)
+            found = list(res.checks)
+            val = pmlsm.validate(res.posterior.mean, rval, skip=100) if np.all(
+                res.posterior.mean[:2] > 0) else None  # fmt: skip
+            found.append(ck.check_validation(None if val is None else val.mse, rec.noise_cov,
+                                             samples=len(rval) - 100))  # fmt: skip
+            sd_p = 0.2 * theta
+            mu_p = theta + sd_p * rng.standard_normal(4)
+            prior = Normal(mu_p, np.diag(sd_p**2))
+            found.append(ck._prior_distance(prior, res.posterior))
+            for c in found:
+                if c.severity == "skipped":
+                    continue
+                ran[c.name] = ran.get(c.name, 0) + 1
+                fails[c.name] = fails.get(c.name, 0) + int(c.failed)
+                if c.name in pvals and c.p_value is not None:
+                    pvals[c.name].append(c.p_value)
+            post = res.posterior
+            cover.append(np.abs(post.mean - theta) <= Z95 * post.std)
+            if k < 5:
+                t0 = time.perf_counter()
+                pmlsm.identify(rid, record_every=0, allow_inconsistent=True)
+                t1 = time.perf_counter()
+                pmlsm.identify(rid, record_every=0, checks=False)
+                t_checks.append([t1 - t0, time.perf_counter() - t1])
+            if noise == 0.1 and k < args.scale_records:
+                for f in scale_rows:
+                    r2 = pmlsm.identify(rid, noise_cov=f * rec.noise_cov, record_every=0,
+                                        allow_inconsistent=True)  # fmt: skip
+                    flagged = [c.name for c in r2.checks if c.severity == "error"]
+                    r3 = pmlsm.identify(rid, noise_cov=f * rec.noise_cov, record_every=0,
+                                        allow_inconsistent=True, noise_scale="estimate")
+                    p3 = r3.posterior
+                    scale_rows[f].append({
+                        "flagged_without": flagged,
+                        "covered_with": (np.abs(p3.mean - theta) <= Z95 * p3.std).tolist(),
+                        "scale": [r3.noise_scale["eq1"]["scale"],
+                                  r3.noise_scale["eq2"]["scale"]],
+                        "scale_covered": [lo <= 1 / f <= hi for lo, hi in
+                                          (r3.noise_scale["eq1"]["interval"],
+                                           r3.noise_scale["eq2"]["interval"])],
+                    })  # fmt: skip
+        per = {}
+        for name in ran:
+            per[name] = {"records": ran[name], "failed": fails[name],
+                         "rate": fails[name] / ran[name],
+                         "rate_ci95": _wilson(fails[name], ran[name])}  # fmt: skip
+        pv = {}
+        for name, ps in pvals.items():
+            ps = np.array(ps)
+            if ps.size:
+                pv[name] = {"n": int(ps.size), "below_0.05": float(np.mean(ps < 0.05)),
+                            "below_0.01": float(np.mean(ps < 0.01)),
+                            "ks_uniform_p": float(stats.kstest(ps, "uniform").pvalue)}
+        cv = np.array(cover)
+        cell = {"noise_scale": noise, "records": args.records, "samples": args.samples,
+                "identification_samples": n_id, "checks": per, "p_values": pv,
+                "coverage95": cv.mean(axis=0).tolist(),
+                "wall_s_identify_with_without_checks": np.mean(t_checks, axis=0).tolist()}
+        cells.append(cell)
+        print(f"noise {noise:g}: " + ", ".join(
+            f"{n} {v['failed']}/{v['records']}" for n, v in per.items()))
+        print("   p-values: " + ", ".join(
+            f"{n} <0.05 {v['below_0.05']:.3f} <0.01 {v['below_0.01']:.3f} "
+            f"KS {v['ks_uniform_p']:.2g}" for n, v in pv.items()))  # fmt: skip
+        print(f"   coverage {np.round(cv.mean(axis=0), 3).tolist()}, identify with / without "
+              f"checks {np.round(np.mean(t_checks, axis=0), 3).tolist()} s")
+    scale_out = {}
+    for f, rows in scale_rows.items():
+        if not rows:
+            continue
+        cov = np.array([r["covered_with"] for r in rows]).mean(axis=0)
+        flagged = sum(bool(r["flagged_without"]) for r in rows)
+        scale_out[str(f)] = {"records": len(rows), "flagged_without": flagged,
+                             "coverage95_with": cov.tolist(),
+                             "scale_interval_coverage": np.mean(
+                                 [r["scale_covered"] for r in rows], axis=0).tolist(),
+                             "median_scale": np.median([r["scale"] for r in rows],
+                                                       axis=0).tolist()}  # fmt: skip
+        print(f"noise cov x {f:g}: flagged without the option {flagged}/{len(rows)}, coverage "
+              f"with it {np.round(cov, 3).tolist()}")
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip()  # fmt: skip
+    except OSError:
+        commit = None
+    meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "machine": platform.processor() or platform.machine(), "commit": commit,
+            "loadavg": [load0, os.getloadavg()], "prior": "flat",
+            "wall_s": time.perf_counter() - t_start,
+            "command": "python benchmarks/bench_pmlsm_checks.py " + " ".join(
+                f"--{k.replace('_', '-')} {v if not isinstance(v, list) else ' '.join(map(str, v))}"
+                for k, v in vars(args).items())}  # fmt: skip
+    OUT.parent.mkdir(exist_ok=True)
+    OUT.write_text(json.dumps({"meta": meta, "cells": cells, "noise_scale": scale_out},
+                              indent=2) + "\n")  # fmt: skip
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,733 @@
+r"""Is the record what it was said to be? Checks of a record against its noise model.
+
+:func:`~bingham_bayes.pmlsm.identify.identify` runs these once per record (the
+streaming kernel is untouched): :func:`check_signals` on the raw samples before the work
+and :func:`check_identification` on the result. ``bingham-bayes pmlsm identify`` adds
+:func:`check_validation` on the held-out samples. Each returns :class:`Check` objects;
+a failed check carries a plain-words message (what was measured, the expected range,
+the likely cause: the units of which channel, ``T_s``, the pole pitch).
+
+Severity: ``"note"`` for a failed check; ``"error"`` for a gross inconsistency -- a
+p-value below :data:`P_ERROR` (1e-6), or a factor over :data:`FACTOR_ERROR` (10)
+between the measured and the modelled noise *variance* -- or a record that carries no
+information (pure noise), or a ``t`` column that contradicts ``T_s`` by a factor over
+10. :func:`raise_if_gross` turns errors into :class:`InconsistentRecordError` unless
+the caller allows them. Notes fire at p below :data:`P_NOTE` (1e-3).
+
+The checks
+----------
+``excitation``
+    The currents carry power beyond their noise: :math:`\sum_k i_k^2 / \sigma_i^2`
+    against :math:`\chi^2_N` (pure noise: independent zero-mean samples). A record in
+    which neither current does (p above 1e-3 for both) is pure noise: an error.
+``channel_noise``
+    Per channel, the high-frequency level of the record against its modelled noise:
+    second differences :math:`\Delta^2 x_k = x_{k+1} - 2x_k + x_{k-1}` have the noise
+    variance :math:`6\sigma^2`; the robust estimate :math:`\hat\sigma^2 =
+    \mathrm{median}(\Delta^2 x)^2 / (6 \cdot 0.4549)` (median of :math:`\chi^2_1`) is
+    insensitive to the voltage steps. The signal adds to it, so a ratio above 1 may be
+    signal; a ratio far below 1 says the channel is in a smaller unit than the noise
+    model (position in m instead of mm).
+``position_range``
+    The position spans at least 100 noise sd (a motor at standstill, or a position
+    in m with a noise model in mm, does not).
+``t_column``
+    A file's ``t`` column increases by ``T_s`` (within 0.1% on average, 1% per step).
+``sidecar``
+    The metadata's ``format`` and ``version`` are this package's.
+``residual_eq1``, ``residual_eq2``
+    At each equation's MAP :math:`\theta_j^*`, the standardised residual sum
+    :math:`Q_j = t^T C_j t / t^T \Sigma_j t` (:math:`t = [\theta_j^*; -1]`, :math:`C_j`
+    the Gram matrix of the rows) against its null: the rows' residuals
+    :math:`r_k = d_k^T t` have per-row variances :math:`v_k` and lag-1 covariances
+    :math:`c_k` (consecutive rows share a sample; computed from the noise model by the
+    first-order noise loadings of each row, normalised to :math:`t^T\Sigma_j t`), so
+    :math:`\mathbb E Q = \sum_k v_k / b - \mathrm{tr}(H_j^{-1} J_{jj})` (the MAP's
+    fit, from the sandwich pieces) and :math:`\mathrm{Var}\, Q = (2\sum v_k^2 + 4 \sum
+    c_k^2) / b^2`; the p-value (two-sided) is that of the scaled :math:`\chi^2` with
+    these moments. :math:`\hat c_j = Q_j / \mathbb E Q` estimates the factor on the
+    noise covariance that fits the data.
+``equations_agree``
+    The two equations' estimates of ``[L_d, L_q, R]`` agree within their joint
+    sandwich covariance (:math:`\chi^2_3`). A position or pole pitch in the wrong unit
+    scales the speed terms, so equation 1 reads ``L_q`` and equation 2 ``L_d`` off by
+    the unit's factor.
+``physical_range``
+    The MAPs of ``L_d``, ``L_q``, ``R``, ``Psi_PM`` are positive.
+``large_sample``
+    The intervals are large-sample (sandwich) intervals, trusted where every
+    parameter's posterior sd is at most :data:`LARGE_SAMPLE_REL_SD` (10%) of its MAP.
+    Beyond that the estimates are visibly non-Gaussian (at the full eq. 7.25 noise
+    the rms errors of ``L_q``, ``Psi_PM`` are 15-35% and the coverage falls to 0.75;
+    on records of a few voltage steps the intervals covered 0-0.7): a note, in place of
+    a rule on the record length. Not a consistency test: it fires on clean records
+    that are too short or too noisy, which is what it is for.
+``time_scale``
+    The electrical time constants :math:`L/R` lie in [1 us, 0.5 s] and ``T_s`` in
+    [10 ns, 10 ms]: a range of real drives, not a statistical test (``T_s`` in ms or
+    a ``t`` column in ms leave every other check unchanged, because time scales out of
+    the voltage equations).
+``prior_distance``
+    A proper prior and the data's answer (the flat-prior online posterior) are
+    compatible: :math:`(\mu_p - \hat\theta)^T (\Sigma_p + \Sigma_{data})^{-1} (\mu_p -
+    \hat\theta)` against :math:`\chi^2_4`; a prior mean 1e6 / 1e3 times the data's on
+    the inductances / ``R`` and ``Psi_PM`` is named as a prior in uH, mOhm, mWb.
+``validation``
+    The validation MSE (eq. 7.30) against the level the noise model predicts,
+    :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`, within a factor of 2 (an error beyond 10).
+
+Measured false-note rates on clean records are in ``benchmarks/bench_pmlsm_checks.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from .model import CHANNELS
+from .synthesis import THETA_NAMES, _entries, _forms
+
+__all__ = [
+    "Check",
+    "InconsistentRecordError",
+    "P_NOTE",
+    "P_ERROR",
+    "FACTOR_ERROR",
+    "LARGE_SAMPLE_REL_SD",
+    "check_signals",
+    "check_identification",
+    "check_validation",
+    "residual_statistics",
+    "raise_if_gross",
+]
+
+#: p-value below which a check fails with a note.
+P_NOTE = 1e-3
+#: p-value below which a check is a gross inconsistency (an error).
+P_ERROR = 1e-6
+#: Factor between measured and modelled noise variance beyond which it is an error.
+FACTOR_ERROR = 10.0
+#: Largest posterior sd / |MAP| at which the large-sample intervals are trusted.
+LARGE_SAMPLE_REL_SD = 0.1
+_CHI2_1_MEDIAN = 0.45493642311957283
+_UNIT = {"i_d": "A", "i_q": "A", "u_d": "V", "u_q": "V", "l": "mm"}
+
+
+@dataclass(frozen=True)
+class Check:
+    """Outcome of one check.
+
+    Attributes
+    ----------
+    name : str
+        The check (see the module docstring).
+    severity : {"ok", "note", "error", "skipped"}
+        ``"ok"``: passed; ``"note"``: failed; ``"error"``: a gross inconsistency;
+        ``"skipped"``: not applicable (the reason in ``message``).
+    measured : float or None
+        The measured value (its meaning in ``message``).
+    expected : str
+        The expected range, in words.
+    p_value : float or None
+        The p-value where the check is a test.
+    message : str
+        Plain words: what was measured, against what, and the likely cause.
+    """
+
+    name: str
+    severity: str
+    measured: float | None
+    expected: str
+    p_value: float | None
+    message: str
+
+    @property
+    def failed(self) -> bool:
+        """``True`` for a note or an error."""
+        return self.severity in ("note", "error")
+
+    def to_json(self) -> dict[str, Any]:
+        """Return the check as a JSON-ready dict."""
+        f = (lambda x: None if x is None or not math.isfinite(x) else float(x))  # noqa: E731
+        return {"check": self.name, "severity": self.severity, "measured": f(self.measured),
+                "expected": self.expected, "p_value": f(self.p_value),
+                "message": self.message}  # fmt: skip
+
+
+class InconsistentRecordError(ValueError):
+    """A record grossly inconsistent with its noise model or units (the checks say which).
+
+    Attributes
+    ----------
+    checks : tuple of Check
+        The failed checks of severity ``"error"``.
+    """
+
+    def __init__(self, message: str, checks: tuple[Check, ...]):
+        super().__init__(message)
+        self.checks = checks
+
+
+def _ok(name: str, measured, expected: str, p=None, message: str = "") -> Check:
+    return Check(name, "ok", measured, expected, p, message)
+
+
+def _severity(p: float | None, factor: float | None = None) -> str:
+    gross = (p is not None and p < P_ERROR) or (
+        factor is not None and (factor > FACTOR_ERROR or factor < 1.0 / FACTOR_ERROR))
+    if gross:
+        return "error"
+    if p is not None and p < P_NOTE:
+        return "note"
+    return "ok"
+
+
+def _two_sided_scaled_chi2(x: float, mean: float, var: float) -> float:
+    """Two-sided p-value of ``x`` under the scaled chi-square with this mean and variance."""
+    if not (mean > 0 and var > 0):
+        return float("nan")
+    g = var / (2.0 * mean)
+    nu = 2.0 * mean * mean / var
+    lo, hi = stats.chi2.cdf(x / g, nu), stats.chi2.sf(x / g, nu)
+    return float(min(1.0, 2.0 * min(lo, hi)))
+
+
+# ---------------------------------------------------------------------- before the work
+def check_signals(sig: np.ndarray, noise_cov: np.ndarray, *, T_s: float,
+                  pole_pitch: float, origin: Any = None) -> list[Check]:  # fmt: skip
+    """Check the raw samples against the noise model (cheap; before the identification).
+
+    Parameters
+    ----------
+    sig : numpy.ndarray, shape (N, 5)
+        Measured ``[i_d, i_q, u_d, u_q, l]`` (non-finite rows are left out).
+    noise_cov : numpy.ndarray, shape (5, 5)
+        Noise covariance of one sample.
+    T_s, pole_pitch : float
+        Sampling period [s] and pole pitch (unit of ``l``).
+    origin : FileOrigin, optional
+        What the file said (:class:`~bingham_bayes.pmlsm.io.FileOrigin`); the ``t``
+        column and sidecar checks are skipped without it.
+
+    Returns
+    -------
+    list of Check
+        ``excitation``, ``channel_noise``, ``position_range``, ``t_column``, ``sidecar``.
+    """
+    S = np.asarray(noise_cov, dtype=float)
+    ok = np.isfinite(sig).all(axis=1)
+    x = sig[ok]
+    out = [_excitation(x, S), _channel_noise(sig, S), _position_range(x, S)]
+    out += [_t_column(origin, T_s), _sidecar(origin)]
+    return out
+
+
+def _excitation(x: np.ndarray, S: np.ndarray) -> Check:
+    n = x.shape[0]
+    exp = "at least one current with power beyond its noise (p < 1e-3 against pure noise)"
+    ps, ratios = [], []
+    for j in (0, 1):
+        if S[j, j] <= 0:
+            return _ok("excitation", None, exp, None, "current noise variance is zero")
+        q = float(np.sum(x[:, j] ** 2) / S[j, j])
+        ps.append(float(stats.chi2.sf(q, n)))
+        ratios.append(q / n)
+    p = min(ps)
+    if p < P_NOTE:
+        return _ok("excitation", max(ratios), exp, p)
+    msg = (f"the record looks like pure noise: the mean squares of i_d and i_q are "
+           f"{ratios[0]:.3g} and {ratios[1]:.3g} times their noise variances (p = {p:.3g} "
+           "against noise alone), so the motor was not excited and the record says nothing "
+           "about its parameters; likely cause: no input voltage was applied, the wrong "
+           "columns were recorded, or the noise covariance is far too large")  # fmt: skip
+    return Check("excitation", "error", max(ratios), exp, p, msg)
+
+
+def _channel_noise(sig: np.ndarray, S: np.ndarray) -> Check:
+    exp = f"high-frequency variance / modelled noise variance in [1/{FACTOR_ERROR:g}, " \
+          f"{FACTOR_ERROR:g}] (above 1: signal adds to it)"  # fmt: skip
+    d2 = sig[2:] - 2.0 * sig[1:-1] + sig[:-2]
+    bad = []
+    worst_r = 1.0
+    for j, ch in enumerate(CHANNELS):
+        col = d2[:, j]
+        col = col[np.isfinite(col)]
+        if col.size < 10 or S[j, j] <= 0:
+            continue
+        r = float(np.median(col * col) / (6.0 * _CHI2_1_MEDIAN) / S[j, j])
+        if abs(math.log(max(r, 1e-300))) > abs(math.log(worst_r)):
+            worst_r = max(r, 1e-300)
+        if r < 1.0 / FACTOR_ERROR or r > FACTOR_ERROR:
+            bad.append((ch, r))
+    if not bad:
+        return _ok("channel_noise", worst_r, exp)
+    parts = []
+    low = False
+    for ch, r in bad:
+        if r < 1.0 / FACTOR_ERROR:
+            low = True
+            unit = _UNIT[ch]
+            guess = {"mm": "m instead of mm", "A": "kA or the noise covariance in mA^2",
+                     "V": "kV or the noise covariance in mV^2"}[unit]  # fmt: skip
+            size = (f"{r:.3g} times the modelled variance (sd {math.sqrt(1.0 / r):.3g} times "
+                    "smaller)" if r > 0 else "zero (the channel has no noise)")  # fmt: skip
+            parts.append(f"{ch}: its sample-to-sample noise is {size}; likely cause: {ch} in "
+                         f"{guess}, or a noise covariance too large for {ch}")  # fmt: skip
+        else:
+            unit = _UNIT[ch]
+            guess = {"mm": "um instead of mm", "A": "mA instead of A",
+                     "V": "mV instead of V"}[unit]  # fmt: skip
+            parts.append(f"{ch}: its sample-to-sample variation is {r:.3g} times the modelled "
+                         f"noise variance; likely cause: {ch} in {guess}, a noise covariance "
+                         f"too small for {ch}, or fast dynamics in {ch}")  # fmt: skip
+    sev = "error" if low else "note"
+    ch0, r0 = bad[0]
+    msg = ("the record's noise does not match the noise covariance channel by channel "
+           "(second differences against 6 sigma^2): " + "; ".join(parts))
+    return Check("channel_noise", sev, r0, exp, None, msg)
+
+
+def _position_range(x: np.ndarray, S: np.ndarray) -> Check:
+    exp = "position range at least 100 position-noise sd"
+    sd = math.sqrt(max(S[4, 4], 0.0))
+    span = float(np.ptp(x[:, 4])) if x.shape[0] else 0.0
+    if sd == 0.0:
+        return _ok("position_range", None, exp, None, "position noise variance is zero")
+    r = span / sd
+    if r >= 100.0:
+        return _ok("position_range", r, exp)
+    msg = (f"the position spans only {r:.3g} noise sd ({span:.3g} against a noise sd of "
+           f"{sd:.3g}), so the speed terms and Psi_PM are barely informed; likely cause: "
+           "the motor hardly moved, or the position is in m while the noise covariance and "
+           "the pole pitch are in mm")  # fmt: skip
+    return Check("position_range", "note", r, exp, None, msg)
+
+
+def _t_column(origin: Any, T_s: float) -> Check:
+    exp = f"t increasing by T_s = {T_s:.6g} s (0.1% on average, 1% per step)"
+    t = None if origin is None else origin.t
+    if t is None or t.size < 2:
+        return Check("t_column", "skipped", None, exp, None, "no t column")
+    dt = np.diff(t)
+    mean_dt = float(np.mean(dt))
+    src = {"argument": "given as an option/argument", "metadata": "from the metadata",
+           "t column": "from the t column"}.get(origin.T_s_from, "")  # fmt: skip
+    if np.all(dt > 0) and abs(mean_dt / T_s - 1.0) <= 1e-3 \
+            and np.max(np.abs(dt - T_s)) <= 1e-2 * T_s:  # fmt: skip
+        return _ok("t_column", mean_dt, exp)
+    if np.all(dt < 0):
+        what, sev = f"decreases (the file is reversed: mean step {mean_dt:.3g} s)", "error"
+    elif np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        what = (f"is not increasing (sample {k + 1} is at {t[k + 1]:.6g} s after "
+                f"{t[k]:.6g} s): samples are out of order or repeated")  # fmt: skip
+        sev = "note"
+    elif abs(mean_dt / T_s - 1.0) > 1e-3:
+        f = mean_dt / T_s
+        ms = " (a t column in ms, or T_s in ms?)" if 300 < f < 3000 or 3e-4 < f < 3e-3 else ""
+        what = f"steps by {mean_dt:.6g} s on average, {f:.4g} times T_s{ms}"
+        sev = "error" if (f > FACTOR_ERROR or f < 1 / FACTOR_ERROR) else "note"
+    else:
+        j = int(np.argmax(np.abs(dt - T_s)))
+        what = f"is not uniformly sampled (step {j + 1} is {dt[j]:.6g} s)"
+        sev = "note"
+    msg = (f"the t column of {origin.source} {what}, but T_s = {T_s:.6g} s ({src}); likely "
+           "cause: T_s or the t column in the wrong unit, a reversed or edited file, or "
+           "lost samples")  # fmt: skip
+    return Check("t_column", sev, mean_dt, exp, None, msg)
+
+
+def _sidecar(origin: Any) -> Check:
+    from .io import _FORMAT, _VERSION
+
+    exp = f"format {_FORMAT!r}, version <= {_VERSION} (or absent)"
+    if origin is None:
+        return Check("sidecar", "skipped", None, exp, None, "not read from a file")
+    meta = origin.metadata
+    probs = []
+    fmt = meta.get("format")
+    if fmt is not None and fmt != _FORMAT:
+        probs.append(f"format {fmt!r} is not {_FORMAT!r} (metadata of another program?)")
+    ver = meta.get("version")
+    if ver is not None:
+        if isinstance(ver, bool) or not isinstance(ver, int):
+            probs.append(f"version {ver!r} is not an integer")
+        elif ver > _VERSION:
+            probs.append(f"version {ver} is newer than this package reads ({_VERSION}); its "
+                         "fields may mean something else")  # fmt: skip
+        elif ver < 1:
+            probs.append(f"version {ver} is not a version of the format")
+    if not probs:
+        return _ok("sidecar", None if not isinstance(ver, int) else float(ver), exp)
+    msg = (f"the metadata of {origin.source}: " + "; ".join(probs) + "; the metadata "
+           "(T_s, pole pitch, noise covariance) may not be what this package assumes")
+    return Check("sidecar", "note", None, exp, None, msg)
+
+
+# ---------------------------------------------------------------------- after the work
+def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: np.ndarray,
+                        noise_cov: np.ndarray, T_s: float, pole_pitch: float,
+                        form: str = "midpoint", forgetting: float = 1.0,
+                        fit_correction: float = 0.0) -> dict[str, float]:  # fmt: skip
+    r"""Return the standardised residual sum of one equation and its lag-aware null moments.
+
+    Parameters
+    ----------
+    sig : numpy.ndarray, shape (N, 5)
+        Measured signals (rows touching a non-finite sample are left out).
+    theta : numpy.ndarray, shape (3,) or (4,)
+        The equation's parameters (its MAP).
+    eq : {1, 2}
+        The voltage equation.
+    Sigma : numpy.ndarray
+        Its row noise covariance (``Sigma_1`` or ``Sigma_2``).
+    noise_cov : numpy.ndarray, shape (5, 5)
+        Noise covariance of one sample.
+    T_s, pole_pitch : float
+        As in :func:`~bingham_bayes.pmlsm.synthesis.synthesize`.
+    form : {"midpoint", "euler"}, optional
+        Synthesized-measurement form.
+    forgetting : float, optional
+        Row weights :math:`\lambda^{K-1-k}`.
+    fit_correction : float, optional
+        :math:`\mathrm{tr}(H^{-1}J)`, the expected drop of ``Q`` at the MAP.
+
+    Returns
+    -------
+    dict
+        ``Q``, ``mean`` and ``var`` (its null moments), ``scale`` (``Q / mean``),
+        ``dof`` (Satterthwaite) and ``p_value`` (two-sided), ``rows``.
+    """
+    S = np.asarray(noise_cov, dtype=float)
+    ent = _entries(form, T_s, pole_pitch)
+    sl = slice(0, 4) if eq == 1 else slice(4, 9)
+    t = np.append(np.asarray(theta, dtype=float), -1.0)
+    b = float(t @ Sigma @ t)
+    coef = ent.c[sl] * t  # residual r = sum_j coef_j alpha_j beta_j
+    fin = np.isfinite(sig).all(axis=1)
+    valid = fin[:-1] & fin[1:]  # rows whose two samples are finite
+    K = int(np.count_nonzero(valid))
+    if K == 0:
+        nan = float("nan")
+        return {"Q": nan, "mean": nan, "var": nan, "scale": nan, "dof": nan, "p_value": nan,
+                "rows": 0}  # fmt: skip
+    weights = valid.astype(float)
+    if forgetting != 1.0:  # row k is weighted lambda^(rows after it)
+        after = K - np.cumsum(valid)
+        weights *= forgetting ** after.astype(float)
+    Q = sv = sv2 = sc2 = 0.0
+    chunk = 50_000
+    prev_gc = prev_w = None
+    for lo in range(0, sig.shape[0] - 1, chunk):
+        hi = min(lo + chunk, sig.shape[0] - 1)
+        part = sig[lo : hi + 1]
+        part = np.where(np.isfinite(part), part, 0.0)
+        alpha, beta = _forms(part, ent)
+        a, bb = alpha[:, sl], beta[:, sl]
+        r = (a * bb) @ coef
+        # first-order noise loadings of r on [s(k-1); s(k)]: sum_j coef_j (alpha_j b_j + beta_j a_j)
+        G = (a * coef) @ ent.Q[sl, :10] + (bb * coef) @ ent.P[sl, :10]
+        Gp, Gc = G[:, :5], G[:, 5:]
+        v = np.sum((Gp @ S) * Gp, axis=1) + np.sum((Gc @ S) * Gc, axis=1)
+        c = np.sum((Gc[:-1] @ S) * Gp[1:], axis=1)
+        w = weights[lo:hi]
+        Q += float(np.sum(w * r * r))
+        sv += float(np.sum(w * v))
+        sv2 += float(np.sum(w * w * v * v))
+        sc2 += float(np.sum(c * c * w[:-1] * w[1:]))
+        if prev_gc is not None:  # the pair of rows across the chunk boundary
+            c0 = float(prev_gc @ S @ Gp[0])
+            sc2 += c0 * c0 * prev_w * w[0]
+        prev_gc, prev_w = Gc[-1], w[-1]
+    # the plug-in loadings carry the noise's own share; scale them to the exact mean b
+    k = float(np.sum(weights)) * b / sv if sv > 0 else 1.0
+    mean = sv * k / b - fit_correction
+    var = (2.0 * sv2 + 4.0 * sc2) * k * k / (b * b)
+    Qs = Q / b
+    nu = 2.0 * mean * mean / var if var > 0 else float("nan")
+    return {"Q": Qs, "mean": mean, "var": var, "scale": Qs / mean if mean > 0 else float("nan"),
+            "dof": nu, "p_value": _two_sided_scaled_chi2(Qs, mean, var), "rows": int(K)}
+
+
+def _residual_check(eq: int, st: dict, scale_given: bool) -> Check:
+    name = f"residual_eq{eq}"
+    lo, hi = _scale_interval(st, 0.999)
+    exp = (f"noise scale 1 (99.9% range [{lo:.3g}, {hi:.3g}] for {st['rows']} rows, "
+           "lag-aware)")  # fmt: skip
+    c, p = st["scale"], st["p_value"]
+    if not math.isfinite(c):
+        return Check(name, "skipped", None, exp, None, "too few rows")
+    if scale_given:  # the scale was estimated: report it, the test is void
+        return _ok(name, c, exp, p, f"noise scale estimated from the record: {c:.3g}")
+    sev = _severity(p, c)
+    if sev == "ok":
+        return _ok(name, c, exp, p)
+    what = "larger" if c > 1 else "smaller"
+    chans = ("i_d, i_q (their differences over T_s), u_d and the position"
+             if eq == 1 else "i_q, i_d, u_q and the position")  # fmt: skip
+    msg = (f"voltage equation {eq}: the residuals at its MAP are {c:.3g} times the variance "
+           f"the noise covariance predicts (p = {p:.2g}, lag-aware null; expected {lo:.3g}-"
+           f"{hi:.3g}): the noise is {what} than modelled. Likely cause: the noise "
+           f"covariance of {chans} is off by this factor or given in the wrong units "
+           f"(A vs mA, mm vs m), a channel is in another unit than the noise model, or T_s "
+           "is wrong; pass the right noise covariance, or let the scale be estimated "
+           "(noise_scale='estimate', --estimate-noise-scale)")  # fmt: skip
+    return Check(name, sev, c, exp, p, msg)
+
+
+def _scale_interval(st: dict, level: float) -> tuple[float, float]:
+    """Central interval of ``Q / E Q`` under the null (scaled chi-square)."""
+    nu = st["dof"]
+    if not (nu > 0):
+        return float("nan"), float("nan")
+    a = 0.5 * (1.0 - level)
+    return float(stats.chi2.ppf(a, nu) / nu), float(stats.chi2.ppf(1 - a, nu) / nu)
+
+
+def _equations_agree(la) -> Check:
+    exp = "the two equations' [L_d, L_q, R] agree (chi^2_3, p >= 1e-3)"
+    Hb = np.zeros((7, 7))
+    Hb[:3, :3], Hb[3:, 3:] = la.H_1, la.H_2
+    try:
+        Hi = np.linalg.inv(Hb)
+    except np.linalg.LinAlgError:
+        return Check("equations_agree", "skipped", None, exp, None, "singular precision")
+    W = Hi @ (la.J + la.J_floor) @ Hi.T
+    D = np.zeros((3, 7))
+    D[:, :3] = np.eye(3)
+    D[:, 3:6] = -np.eye(3)
+    delta = la.theta_1 - la.theta_2[:3]
+    C = D @ W @ D.T
+    C = 0.5 * (C + C.T)
+    try:
+        stat = float(delta @ np.linalg.solve(C, delta))
+    except np.linalg.LinAlgError:
+        return Check("equations_agree", "skipped", None, exp, None, "singular covariance")
+    if not math.isfinite(stat) or stat < 0:
+        return Check("equations_agree", "skipped", None, exp, None, "covariance not definite")
+    p = float(stats.chi2.sf(stat, 3))
+    sev = _severity(p)
+    if sev == "ok":
+        return _ok("equations_agree", stat, exp, p)
+    ratio = la.theta_1 / la.theta_2[:3]
+    parts = [f"{n} {a:.4g} vs {b:.4g} (ratio {r:.3g})" for n, a, b, r in
+             zip(THETA_NAMES[:3], la.theta_1, la.theta_2[:3], ratio, strict=True)]  # fmt: skip
+    big = [n for n, r in zip(("L_q", "L_d"), (ratio[1], 1 / ratio[0]), strict=True)
+           if abs(math.log(abs(r))) > math.log(10) if r != 0]  # fmt: skip
+    cause = ("the speed terms are scaled by the position's unit: the position and the pole "
+             "pitch are in different units (e.g. position in m, pole pitch in mm), or the "
+             "pole pitch is wrong" if big else
+             "the model does not fit (a wrong pole pitch or T_s, a channel in the wrong "
+             "unit, or a record too short or noisy for the large-sample intervals)")  # fmt: skip
+    msg = (f"the two voltage equations disagree on [L_d, L_q, R] (chi^2_3 = {stat:.4g}, "
+           f"p = {p:.2g}): " + ", ".join(parts) + f"; likely cause: {cause}")
+    return Check("equations_agree", sev, stat, exp, p, msg)
+
+
+def _physical_range(mean: np.ndarray) -> Check:
+    exp = "L_d, L_q, R, Psi_PM > 0"
+    bad = [f"{n} = {v:.4g}" for n, v in zip(THETA_NAMES, mean, strict=True) if not v > 0]
+    if not bad:
+        return _ok("physical_range", float(np.min(mean)), exp)
+    msg = (f"the MAP has {', '.join(bad)}, outside the physical range (all four are "
+           "positive in a motor); likely cause: the record is too short or too weakly excited "
+           "for its noise, a sign convention (a current, voltage or position with the "
+           "opposite sign), or a wrong unit; its intervals are not to be trusted")  # fmt: skip
+    return Check("physical_range", "note", float(np.min(mean)), exp, None, msg)
+
+
+def _large_sample(post, rows: int) -> Check:
+    lim = LARGE_SAMPLE_REL_SD
+    exp = f"posterior sd at most {lim:g} x |MAP| for every parameter"
+    rel = post.std / np.abs(post.mean)
+    worst = int(np.argmax(rel))
+    if np.all(rel <= lim):
+        return _ok("large_sample", float(rel[worst]), exp)
+    bad = [f"{n} sd {s:.3g} = {r:.2g} x |MAP|" for n, s, r in
+           zip(THETA_NAMES, post.std, rel, strict=True) if r > lim]  # fmt: skip
+    msg = (f"the record informs the parameters weakly ({', '.join(bad)}; {rows} rows): the "
+           "intervals rest on large-sample theory and are too narrow in this regime "
+           "(measured: on records of a few voltage steps and at high noise they covered "
+           "well below 95%); a longer, less noisy or more strongly excited record makes them "
+           "trustworthy")  # fmt: skip
+    return Check("large_sample", "note", float(rel[worst]), exp, None, msg)
+
+
+def _time_scale(mean: np.ndarray, T_s: float) -> Check:
+    exp = "L/R in [1 us, 0.5 s] and T_s in [10 ns, 10 ms] (real drives)"
+    L_d, L_q, R = mean[0], mean[1], mean[2]
+    probs = []
+    if not 1e-8 <= T_s <= 1e-2:
+        probs.append(f"T_s = {T_s:.3g} s")
+    if L_d > 0 and L_q > 0 and R > 0:
+        for n, tau in (("L_d/R", L_d / R), ("L_q/R", L_q / R)):
+            if not 1e-6 <= tau <= 0.5:
+                probs.append(f"{n} = {tau:.3g} s")
+        measured = max(L_d / R, L_q / R)
+    else:
+        measured = None
+    if not probs:
+        return _ok("time_scale", measured, exp)
+    msg = (f"the time scale is not that of a motor drive ({', '.join(probs)}); time scales "
+           "out of the voltage equations, so the fit looks good while the inductances are "
+           "off by the factor of T_s; likely cause: T_s (or the t column it came from) in ms "
+           "or us instead of s")  # fmt: skip
+    return Check("time_scale", "note", measured, exp, None, msg)
+
+
+def _prior_distance(prior, data_post) -> Check:
+    exp = "prior and data compatible (chi^2_4, p >= 1e-3)"
+    if prior is None:
+        return Check("prior_distance", "skipped", None, exp, None, "flat prior")
+    if data_post is None:
+        return Check("prior_distance", "skipped", None, exp, None,
+                     "the data alone do not give a posterior to compare with")  # fmt: skip
+    d = prior.mean - data_post.mean
+    C = prior.cov + data_post.cov
+    try:
+        stat = float(d @ np.linalg.solve(C, d))
+    except np.linalg.LinAlgError:
+        return Check("prior_distance", "skipped", None, exp, None, "singular covariance")
+    p = float(stats.chi2.sf(stat, 4))
+    ratio = prior.mean / np.where(data_post.mean != 0, data_post.mean, np.nan)
+    units = (np.all(np.abs(np.log10(np.abs(ratio[:2]))) - 6 < 0.5)
+             and np.all(np.abs(np.log10(np.abs(ratio[2:])) - 3) < 0.5))  # fmt: skip
+    vague = np.all(np.sqrt(np.diag(prior.cov)) > 10 * np.abs(data_post.mean))
+    if p >= P_NOTE and not (units and vague):
+        return _ok("prior_distance", stat, exp, p)
+    parts = [f"{n} {a:.4g} vs {b:.4g}" for n, a, b in
+             zip(THETA_NAMES, prior.mean, data_post.mean, strict=True)]  # fmt: skip
+    if units:
+        cause = ("the prior's mean is about 1e6 (inductances) and 1e3 (R, Psi_PM) times the "
+                 "data's answer: the prior is in uH, mOhm, mWb instead of SI (H, Ohm, Wb), "
+                 "and its variances too, which makes it so vague it has no effect")
+    else:
+        cause = ("the prior is centred elsewhere than the data say (another motor, a wrong "
+                 "unit of one parameter), or too narrow")
+    msg = (f"the prior and the data's answer are far apart (chi^2_4 = {stat:.4g}, p = "
+           f"{p:.2g}; prior mean vs data MAP: " + ", ".join(parts) + f"); likely cause: {cause}")
+    return Check("prior_distance", _severity(p) if not units else "note", stat, exp, p, msg)
+
+
+def check_identification(result, sig: np.ndarray, *, prior=None, scale_estimated: bool = False,
+                         lag_aware=None) -> list[Check]:  # fmt: skip
+    """Check an identification against its noise model (once, after the record).
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        From :func:`~bingham_bayes.pmlsm.identify.identify`.
+    sig : numpy.ndarray, shape (N, 5)
+        The identified samples.
+    prior : Normal, optional
+        The prior used (for ``prior_distance``).
+    scale_estimated : bool, optional
+        Whether the noise scale was estimated from the record (the residual checks then
+        report the scale and do not fail).
+    lag_aware : LagAware, optional
+        The sandwich pieces behind ``result`` (default the estimator's).
+
+    Returns
+    -------
+    list of Check
+        ``residual_eq1``, ``residual_eq2``, ``equations_agree``, ``physical_range``,
+        ``large_sample``, ``time_scale``, ``prior_distance``.
+    """
+    est = result.estimator
+    la = est.lag_aware if lag_aware is None else lag_aware
+    out = []
+    for eq, th, S, H, Jj in ((1, la.theta_1, result.Sigma_1, la.H_1, la.J[:3, :3]),
+                             (2, la.theta_2, result.Sigma_2, la.H_2, la.J[3:, 3:])):  # fmt: skip
+        st = residual_statistics(sig, th, eq, Sigma=S, noise_cov=est.noise_cov, T_s=est.T_s,
+                                 pole_pitch=est.pole_pitch, form=est.form,
+                                 forgetting=est.forgetting,
+                                 fit_correction=_fit_correction(H, Jj, th, S))  # fmt: skip
+        out.append(_residual_check(eq, st, scale_estimated))
+    out.append(_equations_agree(la))
+    out.append(_physical_range(result.posterior.mean))
+    out.append(_large_sample(result.posterior, est.n_rows))
+    out.append(_time_scale(result.posterior.mean, est.T_s))
+    data_post = None
+    if prior is not None:
+        from .sandwich import online_posterior
+
+        try:
+            data_post = online_posterior(la, None)
+        except ValueError:
+            data_post = None
+    out.append(_prior_distance(prior, data_post))
+    return out
+
+
+def _fit_correction(H: np.ndarray, J: np.ndarray, theta: np.ndarray, Sigma: np.ndarray) -> float:
+    """``tr(H^-1 J)`` in units of ``Q`` (both are of ``f = -Q/2``): the MAP's expected drop."""
+    try:
+        return float(np.trace(np.linalg.solve(H, J)))
+    except np.linalg.LinAlgError:
+        return 0.0
+
+
+def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int) -> Check:
+    """Check the validation MSE (eq. 7.30) against the noise floor ``sigma_id^2 + sigma_iq^2``.
+
+    Parameters
+    ----------
+    mse : float or None
+        Validation MSE of the MAP [A^2] (``None``: not validated, the check is skipped).
+    noise_cov : numpy.ndarray, shape (5, 5)
+        Noise covariance of one sample.
+    samples : int
+        Validation samples scored.
+
+    Returns
+    -------
+    Check
+        ``validation``: a note if the MSE is outside [1/2, 2] times the floor.
+    """
+    S = np.asarray(noise_cov, dtype=float)
+    floor = float(S[0, 0] + S[1, 1])
+    exp = f"MSE in [0.5, 2] x the current noise floor {floor:.4g} A^2"
+    if mse is None or not math.isfinite(mse) or floor <= 0:
+        return Check("validation", "skipped", None, exp, None, "not validated")
+    r = mse / floor
+    if 0.5 <= r <= 2.0:
+        return _ok("validation", r, exp)
+    if r > 2.0:
+        what = (f"the currents simulated with the MAP miss the held-out currents by {r:.3g} "
+                f"times the current noise ({mse:.4g} A^2 on {samples} samples)")
+        cause = ("the model does not fit the held-out data: wrong parameters (T_s, pole "
+                 "pitch or a channel in the wrong unit), a current noise covariance too small, "
+                 "or a motor that changed between the two parts of the record")
+    else:
+        what = (f"the held-out currents are fitted {1 / r:.3g} times better than the current "
+                f"noise allows ({mse:.4g} A^2 against {floor:.4g})")
+        cause = "the current noise covariance is too large (or the currents in a smaller unit)"
+    msg = f"validation: {what}; likely cause: {cause}"
+    sev = "error" if (r > FACTOR_ERROR or r < 1 / FACTOR_ERROR) else "note"
+    return Check("validation", sev, r, exp, None, msg)
+
+
+def raise_if_gross(checks, *, allow: bool, option: str = "allow_inconsistent=True") -> None:
+    """Raise :class:`InconsistentRecordError` for the checks of severity ``"error"``.
+
+    Parameters
+    ----------
+    checks : iterable of Check
+        Checks to look at.
+    allow : bool
+        Do not raise (the errors stay in the checks, as notes for the user).
+    option : str, optional
+        How the caller names the override (for the message).
+    """
+    gross = tuple(c for c in checks if c.severity == "error")
+    if allow or not gross:
+        return
+    names = ", ".join(c.name for c in gross)
+    raise InconsistentRecordError(
+        f"the record is grossly inconsistent with its noise model or units (check "
+        f"{names}): " + " | ".join(f"[{c.name}] {c.message}" for c in gross)
+        + f". Fix the cause, or pass {option} to identify it anyway", gross)
