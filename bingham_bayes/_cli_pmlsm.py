@@ -234,9 +234,15 @@ def _validate_theta(theta, rec_val, skip: int):
                       f"(L_d = {th[0]:.4g} H, L_q = {th[1]:.4g} H), so there is no motor "
                       "model to simulate the currents with")  # fmt: skip
     try:
-        return validate(th, rec_val, skip=skip), None
+        with np.errstate(all="ignore"):
+            vr = validate(th, rec_val, skip=skip)
     except ValueError as exc:
         return None, f"not validated: {exc}"
+    if not np.isfinite(vr.mse):
+        return None, ("not validated: the simulated currents overflow (electrical time "
+                      f"constants L/R of {th[0] / th[2]:.3g} s and {th[1] / th[2]:.3g} s "
+                      f"against T_s = {rec_val.T_s:.3g} s)")  # fmt: skip
+    return vr, None
 
 
 def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, output: Path,

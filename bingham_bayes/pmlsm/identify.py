@@ -277,7 +277,7 @@ def identify(
         ``"given"`` (default): the noise covariance is taken as it is. ``"estimate"``:
         its scale is estimated per voltage equation from the residuals
         (:mod:`~bingham_bayes.pmlsm.noise_scale`) and the posteriors are re-formed with
-        it (the MAPs do not change, the intervals widen or narrow); the estimate and its
+        it (the MAPs barely change, the intervals widen or narrow); the estimate and its
         interval are in ``result.noise_scale``.
 
     Returns

@@ -11,15 +11,16 @@ scaled :math:`\chi^2` with the null's lag-aware moments (:math:`\nu_j = 2
 (\mathbb E_0 Q_j)^2 / \mathrm{Var}_0 Q_j` degrees of freedom): :math:`[\hat c_j \nu_j /
 \chi^2_{\nu_j, 1-a/2}, \hat c_j \nu_j / \chi^2_{\nu_j, a/2}]`.
 
-The MAPs do not depend on the scale (the B-GTLS MAP is the generalized eigenvector of
-:math:`(R_j, \Sigma_j)`, invariant to a factor on :math:`\Sigma_j`); the sandwich
-covariances do. With the noise covariance times :math:`c`, the plug-in score
-covariance :math:`M` scales as :math:`c` and its second-order correction :math:`V` as
-:math:`c^2` (:mod:`.sandwich`), so the posteriors are re-formed from the streamed
-statistics with :math:`M_{ab} \to \sqrt{c_a c_b}\, M_{ab}` and :math:`V_{ab} \to c_a
-c_b V_{ab}` (``a``, ``b`` Gram entries of equations with scales :math:`c_a`,
-:math:`c_b`): exact for a common factor on the whole noise covariance, a first-order
-account of different factors per equation.
+The MAPs hardly depend on the scale (the B-GTLS MAP is the generalized eigenvector of
+:math:`(R_j, \Sigma_j)`, invariant to a factor on :math:`\Sigma_j`; the moment-matched
+:math:`\Sigma_j` is not quite linear in the noise covariance: a factor of 4 moved the
+MAPs by 0.003 sd in the tests); the sandwich covariances do. With the noise covariance
+times :math:`c`, the plug-in score covariance :math:`M` scales as :math:`c` and its
+second-order correction :math:`V` as :math:`c^2` (:mod:`.sandwich`), so the posteriors
+are re-formed from the streamed statistics with :math:`M_{ab} \to \sqrt{c_a c_b}\,
+M_{ab}` and :math:`V_{ab} \to c_a c_b V_{ab}` (``a``, ``b`` Gram entries of equations
+with scales :math:`c_a`, :math:`c_b`): exact for a common factor on the whole noise
+covariance, a first-order account of different factors per equation.
 """
 
 from __future__ import annotations
