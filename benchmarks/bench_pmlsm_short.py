@@ -1,14 +1,23 @@
 """Coverage of the PMLSM intervals on short records (where large-sample theory ends).
 
 Tab. 7.1 motor, the thesis's input (voltages N(0, 10 I) held 17.24 ms, i.e. one step
-every 345 samples), flat prior, ``--seeds`` records per length and noise level: the
-fraction of records whose online 95% interval covers the truth, per parameter, and the
-median |error| / sd (0.674 when calibrated). Records too weakly excited for their noise
-are refused by ``identify`` and not counted (``formed`` says how many were).
+every 345 samples), flat prior, ``--records`` records per length and noise level. Per
+parameter ``[L_d, L_q, R, Psi_PM]``:
+
+- ``coverage95_sandwich``: the online posterior's normal 95% interval;
+- ``coverage95_profile``: ``IdentificationResult.intervals()``, the sandwich interval
+  widened by the profile of the objective and kept positive (:mod:`bingham_bayes.pmlsm.profile`),
+  with the fraction of unbounded intervals and the median width over the normal one;
+- the ``large_sample`` check (the record-length rule): how often it fires, and the
+  sandwich coverage on the records where it does not.
+
+Records too weakly excited for their noise are refused by ``identify`` and not counted
+(``formed`` says how many were).
 
 Usage::
 
-    python benchmarks/bench_pmlsm_short.py   # -> benchmarks/results/bench_pmlsm_short.json
+    python benchmarks/bench_pmlsm_short.py [--records 200]
+    # -> benchmarks/results/bench_pmlsm_short.json
 """
 
 from __future__ import annotations
@@ -18,6 +27,8 @@ import datetime as _dt
 import json
 import os
 import platform
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +36,7 @@ import numpy as np
 from bingham_bayes import pmlsm
 
 OUT = Path(__file__).resolve().parent / "results" / "bench_pmlsm_short.json"
+Z95 = 1.959963984540054
 
 
 def record(seed: int, samples: int, noise: float):
@@ -34,37 +46,75 @@ def record(seed: int, samples: int, noise: float):
                           noise_cov=noise * pmlsm.TABLE_7_1_NOISE_COV, rng=rng)  # fmt: skip
 
 
+def _mean(x) -> list | None:
+    x = np.asarray(x, dtype=float)
+    return x.mean(axis=0).tolist() if x.size else None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--lengths", type=int, nargs="+", default=[20, 200, 1000, 3000, 10000])
-    ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 0.1])
+    ap.add_argument("--records", type=int, default=200)
+    ap.add_argument("--lengths", type=int, nargs="+", default=[300, 1000, 3000])
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
     args = ap.parse_args()
     theta = pmlsm.PMLSMParams.table_7_1().theta
     rows = []
     load0 = os.getloadavg()
+    t0 = time.perf_counter()
     for noise in args.noise:
         for n in args.lengths:
-            z = []
-            for seed in range(args.seeds):
+            cs, cp, unb, wr, fired, cs_ok, lows = [], [], [], [], [], [], []
+            for seed in range(args.records):
                 try:
-                    post = pmlsm.identify(record(seed, n, noise), record_every=0).posterior
+                    res = pmlsm.identify(record(seed, n, noise), record_every=0,
+                                         allow_inconsistent=True)  # fmt: skip
                 except ValueError:
                     continue
-                z.append((post.mean - theta) / post.std)
-            a = np.abs(np.array(z)).reshape(-1, 4)
-            row = {"noise_scale": noise, "samples": n, "records": args.seeds,
-                   "formed": len(z),
-                   "coverage95": (a <= 1.959963984540054).mean(axis=0).tolist() if z else None,
-                   "median_abs_err_over_sd": np.median(a, axis=0).tolist() if z else None}
+                post = res.posterior
+                slo, shi = post.interval(0.95)
+                plo, phi = res.intervals(0.95)
+                cs.append((slo <= theta) & (theta <= shi))
+                cp.append((plo <= theta) & (theta <= phi))
+                unb.append(~np.isfinite(phi))
+                wr.append((phi - plo) / (shi - np.maximum(slo, 0.0)))
+                lows.append(plo)
+                note = any(c.name == "large_sample" and c.failed for c in res.checks)
+                fired.append(note)
+                if not note:
+                    cs_ok.append(cs[-1])
+            row = {"noise_scale": noise, "samples": n, "records": args.records,
+                   "formed": len(cs), "coverage95_sandwich": _mean(cs),
+                   "coverage95_profile": _mean(cp), "profile_unbounded": _mean(unb),
+                   "profile_width_over_sandwich_median":
+                       np.median(np.array(wr), axis=0).tolist() if wr else None,
+                   "profile_low_min": np.min(np.array(lows), axis=0).tolist() if lows else None,
+                   "large_sample_note_rate": float(np.mean(fired)) if fired else None,
+                   "coverage95_sandwich_where_no_note": _mean(cs_ok),
+                   "records_without_note": len(cs_ok)}  # fmt: skip
             rows.append(row)
-            cov = "-" if not z else ", ".join(f"{c:.2f}" for c in row["coverage95"])
-            print(f"noise {noise:g} x eq. 7.25, {n:6d} samples: {len(z)}/{args.seeds} formed, "
-                  f"coverage [L_d, L_q, R, Psi_PM] {cov}")
+
+            def fmt(v):
+                return "-" if v is None else ", ".join(f"{c:.3f}" for c in v)
+
+            print(f"noise {noise:g} x eq. 7.25, {n:5d} samples ({len(cs)}/{args.records} "
+                  f"formed): sandwich {fmt(row['coverage95_sandwich'])} | profile "
+                  f"{fmt(row['coverage95_profile'])} (unbounded {fmt(row['profile_unbounded'])})"
+                  f" | large_sample note {row['large_sample_note_rate']:.2f}, sandwich where "
+                  f"none {fmt(row['coverage95_sandwich_where_no_note'])} "
+                  f"({len(cs_ok)})", flush=True)  # fmt: skip
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip()  # fmt: skip
+    except OSError:
+        commit = None
     meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "machine": platform.processor() or platform.machine(),
+            "machine": platform.processor() or platform.machine(), "commit": commit,
             "loadavg": [load0, os.getloadavg()], "prior": "flat",
-            "command": "python benchmarks/bench_pmlsm_short.py"}  # fmt: skip
+            "wall_s": time.perf_counter() - t0,
+            "command": f"python benchmarks/bench_pmlsm_short.py --records {args.records} "
+                       f"--lengths {' '.join(map(str, args.lengths))} "
+                       f"--noise {' '.join(map(str, args.noise))}"}  # fmt: skip
+    OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
     print(f"wrote {OUT}")
 

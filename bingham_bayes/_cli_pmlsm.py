@@ -271,6 +271,10 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
                       noise_scale=noise_scale)  # fmt: skip
     res = ident.result
     summary: dict = summarize(res.posterior, ident.joint)
+    plo, phi = res.intervals(0.95)  # short-record safe (sandwich union profile, positive)
+    for j, name in enumerate(PARAM_NAMES):
+        summary[name]["interval95_profile"] = [float(v) if np.isfinite(v) else None
+                                               for v in (plo[j], phi[j])]  # fmt: skip
     truth = None if rec.params is None else rec.params.theta
     out: dict = {"schema_version": SCHEMA_VERSION, **summary}
     q1, q2 = res.surrogates
@@ -421,6 +425,19 @@ def print_table(summary: dict, truth: np.ndarray | None, file=None) -> None:
     print("units: L in uH, R in mOhm, Psi_PM in mWb (JSON: SI)"
           + ("; * = interval covers the truth" if truth is not None else ""),
           file=file)  # fmt: skip
+
+
+def print_profile_intervals(summary: dict, file=None) -> None:
+    """Print the short-record safe 95% intervals (``interval95_profile``) in display units."""
+    file = sys.stdout if file is None else file
+    units = {"L_d": ("uH", 1e6), "L_q": ("uH", 1e6), "R": ("mOhm", 1e3), "Psi_PM": ("mWb", 1e3)}
+    parts = []
+    for name in PARAM_NAMES:
+        lo, hi = summary[name]["interval95_profile"]
+        u, f = units[name]
+        parts.append(f"{name} [{lo * f:.4g}, {'inf' if hi is None else f'{hi * f:.4g}'}] {u}")
+    print("95% intervals safe on short records (sandwich widened by the profile, kept "
+          "positive): " + ", ".join(parts), file=file)  # fmt: skip
 
 
 def print_notes(summary: dict, file=None) -> None:

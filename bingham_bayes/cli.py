@@ -430,6 +430,7 @@ def _pmlsm_identify(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(f"prior: {prior.description}")
     pmcli.print_table(summary, None if rec.params is None else rec.params.theta)
+    pmcli.print_profile_intervals(summary)
     pmcli.print_notes(summary)
     v = summary["validation"]
     if v is not None and v["mse_map"] is not None:

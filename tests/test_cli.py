@@ -532,7 +532,8 @@ def test_short_records_write_both_posteriors_and_say_they_are_short(short_record
                        "--no-plots", "--prior", prior])  # fmt: skip
             assert rc == 0, capsys.readouterr().err
             text = capsys.readouterr().out
-            assert "check large_sample" in text  # the intervals are in the weak regime
+            if prior == "flat":  # the data's intervals are in the weak regime: said so
+                assert "check large_sample" in text and "safe on short records" in text
             summary = json.loads((out / "summary.json").read_text())
             assert summary["joint"]["formed"] is True and summary["joint"]["reason"] is None
             for name in KEYS:

@@ -55,13 +55,15 @@ The checks
 ``physical_range``
     The MAPs of ``L_d``, ``L_q``, ``R``, ``Psi_PM`` are positive.
 ``large_sample``
-    The intervals are large-sample (sandwich) intervals, trusted where every
-    parameter's posterior sd is at most :data:`LARGE_SAMPLE_REL_SD` (10%) of its MAP.
-    Beyond that the estimates are visibly non-Gaussian (at the full eq. 7.25 noise
-    the rms errors of ``L_q``, ``Psi_PM`` are 15-35% and the coverage falls to 0.75;
-    on records of a few voltage steps the intervals covered 0-0.7): a note, in place of
-    a rule on the record length. Not a consistency test: it fires on clean records
-    that are too short or too noisy, which is what it is for.
+    The normal (sandwich) intervals are large-sample intervals; they are trusted where
+    the short-record safe interval of each parameter (the sandwich widened by the
+    profile of the objective, :mod:`.profile`) is at most :data:`LARGE_SAMPLE_WIDTH`
+    (1.5) times as wide. Beyond that the objective is far from quadratic and the
+    normal intervals are too narrow (they covered 0.2-0.7 on the inductances of records
+    of a few voltage steps): the note names the safe intervals. This is the record-length
+    rule, stated on the record's information rather than its length. Not a consistency
+    test: it fires on clean records that are too short or too noisy, which is what it is
+    for.
 ``time_scale``
     The electrical time constants :math:`L/R` lie in [1 us, 0.5 s] and ``T_s`` in
     [10 ns, 10 ms]: a range of real drives, not a statistical test (``T_s`` in ms or
@@ -74,7 +76,8 @@ The checks
     the inductances / ``R`` and ``Psi_PM`` is named as a prior in uH, mOhm, mWb.
 ``validation``
     The validation MSE (eq. 7.30) against the level the noise model predicts,
-    :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`, within a factor of 2 (an error beyond 10).
+    :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`: from 1/2 to 3 times it (the MAP's own error
+    adds to the floor; an error beyond a factor 10).
 
 Measured false-note rates on clean records are in ``benchmarks/bench_pmlsm_checks.py``.
 """
@@ -97,7 +100,7 @@ __all__ = [
     "P_NOTE",
     "P_ERROR",
     "FACTOR_ERROR",
-    "LARGE_SAMPLE_REL_SD",
+    "LARGE_SAMPLE_WIDTH",
     "check_signals",
     "check_identification",
     "check_validation",
@@ -111,8 +114,9 @@ P_NOTE = 1e-3
 P_ERROR = 1e-6
 #: Factor between measured and modelled noise variance beyond which it is an error.
 FACTOR_ERROR = 10.0
-#: Largest posterior sd / |MAP| at which the large-sample intervals are trusted.
-LARGE_SAMPLE_REL_SD = 0.1
+#: Largest width of the profile interval over the normal one at which the normal
+#: (large-sample) intervals are trusted.
+LARGE_SAMPLE_WIDTH = 1.5
 _CHI2_1_MEDIAN = 0.45493642311957283
 _UNIT = {"i_d": "A", "i_q": "A", "u_d": "V", "u_q": "V", "l": "mm"}
 
@@ -528,33 +532,53 @@ def _equations_agree(la) -> Check:
     return Check("equations_agree", sev, stat, exp, p, msg)
 
 
-def _physical_range(mean: np.ndarray) -> Check:
-    exp = "L_d, L_q, R, Psi_PM > 0"
-    bad = [f"{n} = {v:.4g}" for n, v in zip(THETA_NAMES, mean, strict=True) if not v > 0]
-    if not bad:
-        return _ok("physical_range", float(np.min(mean)), exp)
-    msg = (f"the MAP has {', '.join(bad)}, outside the physical range (all four are "
-           "positive in a motor); likely cause: the record is too short or too weakly excited "
-           "for its noise, a sign convention (a current, voltage or position with the "
-           "opposite sign), or a wrong unit; its intervals are not to be trusted")  # fmt: skip
-    return Check("physical_range", "note", float(np.min(mean)), exp, None, msg)
+def _physical_range(post) -> Check:
+    exp = "L_d, L_q, R, Psi_PM > 0 (no parameter below 0 by more than 3.09 sd: p >= 1e-3)"
+    mean, sd = post.mean, post.std
+    z = mean / sd
+    worst = float(np.min(z))
+    p = float(stats.norm.cdf(-worst)) if worst < 0 else 1.0  # one-sided: data say negative
+    neg = [f"{n} = {v:.4g} ({-zz:.3g} sd below 0)" for n, v, zz in
+           zip(THETA_NAMES, mean, z, strict=True) if not v > 0]  # fmt: skip
+    if worst >= -stats.norm.isf(P_NOTE):
+        msg = "" if not neg else (f"the MAP has {', '.join(neg)}, within its noise of the "
+                                  "physical range (see large_sample)")  # fmt: skip
+        return _ok("physical_range", worst, exp, p, msg)
+    msg = (f"the MAP has {', '.join(neg)}, outside the physical range (all four are positive "
+           "in a motor) by more than its noise allows; likely cause: a sign convention (a "
+           "current, voltage or the position with the opposite sign, e.g. the position "
+           "counted against the direction of the d-q frame), or a channel in the wrong "
+           "unit")  # fmt: skip
+    return Check("physical_range", "note", worst, exp, p, msg)
 
 
-def _large_sample(post, rows: int) -> Check:
-    lim = LARGE_SAMPLE_REL_SD
-    exp = f"posterior sd at most {lim:g} x |MAP| for every parameter"
-    rel = post.std / np.abs(post.mean)
-    worst = int(np.argmax(rel))
-    if np.all(rel <= lim):
-        return _ok("large_sample", float(rel[worst]), exp)
-    bad = [f"{n} sd {s:.3g} = {r:.2g} x |MAP|" for n, s, r in
-           zip(THETA_NAMES, post.std, rel, strict=True) if r > lim]  # fmt: skip
-    msg = (f"the record informs the parameters weakly ({', '.join(bad)}; {rows} rows): the "
-           "intervals rest on large-sample theory and are too narrow in this regime "
-           "(measured: on records of a few voltage steps and at high noise they covered "
-           "well below 95%); a longer, less noisy or more strongly excited record makes them "
-           "trustworthy")  # fmt: skip
-    return Check("large_sample", "note", float(rel[worst]), exp, None, msg)
+def _large_sample(result, rows: int) -> Check:
+    lim = LARGE_SAMPLE_WIDTH
+    exp = (f"profile 95% interval at most {lim:g} x as wide as the normal (sandwich) one "
+           "for every parameter")  # fmt: skip
+    post = result.posterior
+    slo, shi = post.interval(0.95)
+    slo = np.maximum(slo, 0.0)
+    try:
+        plo, phi = result.intervals(0.95)
+    except (ValueError, np.linalg.LinAlgError):
+        return Check("large_sample", "skipped", None, exp, None, "no profile interval")
+    ratio = (phi - plo) / np.maximum(shi - slo, np.finfo(float).tiny)
+    worst = float(np.max(ratio))
+    if worst <= lim:
+        return _ok("large_sample", worst, exp)
+    bad = []
+    for n, r, lo, hi in zip(THETA_NAMES, ratio, plo, phi, strict=True):
+        if r > lim:
+            bad.append(f"{n} [{lo:.3g}, {'unbounded' if not math.isfinite(hi) else f'{hi:.3g}'}]"
+                       + ("" if not math.isfinite(r) else f", {r:.3g} x the normal width"))
+    msg = (f"the record informs the parameters weakly ({rows} rows): the objective is far from "
+           "quadratic, so the normal (sandwich) intervals are too narrow here (on records of a "
+           "few voltage steps they covered 0.2-0.7 on the inductances); the intervals safe on "
+           "short records are " + "; ".join(bad) + " (interval95_profile, "
+           "IdentificationResult.intervals()); a longer, less noisy or more strongly "
+           "excited record narrows them")  # fmt: skip
+    return Check("large_sample", "note", worst, exp, None, msg)
 
 
 def _time_scale(mean: np.ndarray, T_s: float) -> Check:
@@ -648,8 +672,8 @@ def check_identification(result, sig: np.ndarray, *, prior=None, scale_estimated
                                  fit_correction=_fit_correction(H, Jj, th, S))  # fmt: skip
         out.append(_residual_check(eq, st, scale_estimated))
     out.append(_equations_agree(la))
-    out.append(_physical_range(result.posterior.mean))
-    out.append(_large_sample(result.posterior, est.n_rows))
+    out.append(_physical_range(result.posterior))
+    out.append(_large_sample(result, est.n_rows))
     out.append(_time_scale(result.posterior.mean, est.T_s))
     data_post = None
     if prior is not None:
@@ -686,17 +710,17 @@ def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int) -> Chec
     Returns
     -------
     Check
-        ``validation``: a note if the MSE is outside [1/2, 2] times the floor.
+        ``validation``: a note if the MSE is outside [1/2, 3] times the floor.
     """
     S = np.asarray(noise_cov, dtype=float)
     floor = float(S[0, 0] + S[1, 1])
-    exp = f"MSE in [0.5, 2] x the current noise floor {floor:.4g} A^2"
+    exp = f"MSE in [0.5, 3] x the current noise floor {floor:.4g} A^2"
     if mse is None or not math.isfinite(mse) or floor <= 0:
         return Check("validation", "skipped", None, exp, None, "not validated")
     r = mse / floor
-    if 0.5 <= r <= 2.0:
+    if 0.5 <= r <= 3.0:
         return _ok("validation", r, exp)
-    if r > 2.0:
+    if r > 3.0:
         what = (f"the currents simulated with the MAP miss the held-out currents by {r:.3g} "
                 f"times the current noise ({mse:.4g} A^2 on {samples} samples)")
         cause = ("the model does not fit the held-out data: wrong parameters (T_s, pole "

@@ -116,6 +116,9 @@ class IdentificationResult:
         With ``noise_scale="estimate"``: per equation (``"eq1"``, ``"eq2"``) the
         estimated factor on the noise covariance (``scale``), its 95% ``interval`` and
         degrees of freedom ``dof``; ``None`` otherwise.
+    lag_aware : LagAware or None
+        The sandwich pieces behind ``posterior`` (rescaled with an estimated noise
+        scale); used by :meth:`intervals`.
 
     Examples
     --------
@@ -155,6 +158,34 @@ class IdentificationResult:
     n_skipped: int
     checks: tuple = ()
     noise_scale: dict | None = None
+    lag_aware: Any = None
+
+    def intervals(self, confidence: float = 0.95, *,
+                  method: Literal["profile", "sandwich"] = "profile"):  # fmt: skip
+        """Per-parameter intervals: short-record safe (``"profile"``) or normal.
+
+        Parameters
+        ----------
+        confidence : float, optional
+            Level in (0, 1).
+        method : {"profile", "sandwich"}, optional
+            ``"profile"`` (default): the sandwich interval widened by the profile of
+            each parameter's best equation and kept positive
+            (:func:`~bingham_bayes.pmlsm.profile.profile_intervals`; the upper bound is
+            ``inf`` where the record does not bound the parameter); ``"sandwich"``: the
+            online posterior's normal interval.
+
+        Returns
+        -------
+        low, high : numpy.ndarray, shape (4,)
+        """
+        if method == "sandwich":
+            return self.posterior.interval(confidence)
+        if method != "profile":
+            raise ValueError(f"`method` must be 'profile' or 'sandwich'; got {method!r}")
+        from .profile import profile_intervals
+
+        return profile_intervals(self, confidence, lag_aware=self.lag_aware)
 
     @property
     def notes(self) -> list[str]:
@@ -169,9 +200,15 @@ class IdentificationResult:
         dict
             ``{name: {"map": float, "sd": float, "interval95": [low, high]}}`` for
             ``L_d, L_q, R, Psi_PM``; with a joint posterior also ``"joint_map"``,
-            ``"joint_sd"`` and ``"joint_interval95"``.
+            ``"joint_sd"`` and ``"joint_interval95"``; and ``"interval95_profile"``
+            (:meth:`intervals`; ``None`` for an unbounded end).
         """
-        return summarize(self.posterior, self.joint)
+        out = summarize(self.posterior, self.joint)
+        lo, hi = self.intervals(0.95)
+        for j, name in enumerate(THETA_NAMES):
+            out[name]["interval95_profile"] = [
+                float(v) if math.isfinite(v) else None for v in (lo[j], hi[j])]
+        return out
 
 
 def summarize(post: Normal, joint: Normal | None = None) -> dict[str, dict[str, Any]]:
@@ -421,7 +458,7 @@ def identify(
         posterior=post, joint=joint_post, joint_error=joint_error,
         laplace=est.laplace_posterior, surrogates=surrogates, trajectory=traj,
         estimator=est, Sigma_1=sc.Sigma_1, Sigma_2=sc.Sigma_2, n_skipped=est.n_skipped,
-        noise_scale=scales,
+        noise_scale=scales, lag_aware=la,
     )  # fmt: skip
     if checks:
         found += ck.check_identification(result, sig, prior=prior, lag_aware=la,

@@ -154,7 +154,8 @@ def test_time_scale_flags_T_s_in_ms(clean):
 
 def test_large_sample_flags_a_record_of_one_voltage_step():
     bad = _failed(_record(300, 1.0, 2))
-    assert "large-sample" in bad["large_sample"].message
+    assert "normal (sandwich) intervals are too narrow" in bad["large_sample"].message
+    assert "unbounded" in bad["large_sample"].message
 
 
 def test_prior_distance_names_a_prior_in_micro_units(clean, clean_result):
