@@ -17,10 +17,20 @@ Modules
 - :mod:`.sandwich` -- the lag-aware (delta-method sandwich) posteriors and their
   measured calibration;
 - :mod:`.identify` -- :func:`identify` (a whole record) and
-  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9.
+  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9;
+- :mod:`.checks` -- the record checked against its noise model and units
+  (:class:`Check`, :class:`InconsistentRecordError`); :mod:`.noise_scale` -- the noise
+  level estimated from the record; :mod:`.profile` -- intervals honest on short records.
 """
 
-from . import identify, validate  # callable modules: identify(...), validate(...)
+from . import (  # identify and validate are callable modules: identify(...), validate(...)
+    checks,
+    identify,
+    noise_scale,
+    profile,
+    validate,
+)
+from .checks import Check, InconsistentRecordError
 from .estimator import PMLSMRGTLS, Trajectory
 from .identify import IdentificationResult, summarize, table_7_1_prior
 from .io import read_csv, read_npz, sidecar_path, write_csv, write_npz
@@ -62,6 +72,11 @@ from .validate import (
 )
 
 __all__ = [
+    "Check",
+    "InconsistentRecordError",
+    "checks",
+    "noise_scale",
+    "profile",
     "CHANNELS",
     "TABLE_7_1_NOISE_COV",
     "TABLE_7_1_T_S",

@@ -328,20 +328,29 @@ def identify(
     (flat prior, 20,000 samples, 40 seeds) the online 95% intervals cover 0.93-0.97 with
     sd / rms error 0.94-1.16 at 1/1000 to 1/10 of the eq. (7.25) noise (0.75-0.93 at the
     full noise, where the errors are no longer Gaussian); see
-    ``python -m papers.thesis calibration``. On short records they are too narrow: with
-    10 seeds at 20-1,000 samples (a few voltage steps of the thesis's input) they covered
-    0-0.7 on L_d and L_q, 0.9-1.0 from 3,000 samples on
-    (``python benchmarks/bench_pmlsm_short.py``).
+    ``python -m papers.thesis calibration``. On short records they are too narrow (a few
+    voltage steps of the thesis's input: they covered 0.2-0.7 on L_d and L_q at 300-1,000
+    samples); :meth:`IdentificationResult.intervals` widens them by the profile of the
+    objective and keeps them positive, and the ``large_sample`` check says when the
+    normal ones are not to be used (``python benchmarks/bench_pmlsm_short.py``).
+
+    The record is checked against its noise model and units once, after the record
+    (:mod:`~bingham_bayes.pmlsm.checks`; the streaming kernel is untouched): the failed
+    checks are in ``result.checks`` / ``result.notes``, a gross inconsistency raises
+    :class:`~bingham_bayes.pmlsm.checks.InconsistentRecordError` (a ``ValueError``)
+    unless ``allow_inconsistent=True``.
 
     Raises
     ------
     ValueError
         Before any work: for missing ``T_s`` / ``pole_pitch`` / ``noise_cov``,
         ``T_s <= 0``, an indefinite ``noise_cov`` (e.g. eq. 7.27), bad shapes or
-        options, a non-finite sample with ``nonfinite="raise"``, or a record too weakly
-        excited for its noise (the message says which column and what to change). After
-        the record: if the online posterior cannot be formed (a flat prior and too few
-        rows to inform every parameter).
+        options, a non-finite sample with ``nonfinite="raise"``, a record too weakly
+        excited for its noise (the message says which column and what to change), or
+        grossly inconsistent with its noise model (:class:`InconsistentRecordError`,
+        e.g. pure noise). After the record: if the online posterior cannot be formed (a
+        flat prior and too few rows to inform every parameter), or for a gross
+        inconsistency found then (unless ``allow_inconsistent=True``).
 
     Examples
     --------

@@ -123,9 +123,63 @@ for ax, true_value in zip(fig.axes, motor.theta * [1e6, 1e6, 1e3, 1e3], strict=T
 plt.show()
 
 # %%
-# The PMLSM posterior is a normal approximation on :math:`\mathbb R^4`: with a flat
-# prior and a short record its interval for an inductance may reach below zero, where
-# no motor lives. A longer or more strongly excited record narrows it; a proper prior
+# Does the record fit what it was said to be?
+# -------------------------------------------
+# :func:`~bingham_bayes.pmlsm.identify` checks the record once against its noise model
+# and units (:mod:`bingham_bayes.pmlsm.checks`): the residuals of each voltage equation
+# against the noise covariance (with a null that respects the rows' shared samples),
+# the noise of each channel, the position range, the file's ``t`` column and metadata,
+# the two equations' agreement, the signs of the MAPs, the time scale and the prior.
+# On this clean record every check passes:
+print([(c.name, c.severity) for c in result.checks])
+print("notes:", result.notes)
+
+# %%
+# A position logged in metres while the noise covariance and the pole pitch are in
+# millimetres is refused, naming the check and the likely cause (the command line exits
+# with status 2; ``allow_inconsistent=True`` / ``--allow-inconsistent`` identifies it
+# anyway and keeps the failed checks as notes):
+import dataclasses
+
+in_metres = dataclasses.replace(rec, l=rec.l / 1000.0, truth=None)
+try:
+    pmlsm.identify(in_metres)
+except pmlsm.checks.InconsistentRecordError as exc:
+    print("refused by:", [c.name for c in exc.checks])
+    print(exc.checks[0].message[:220], "...")
+
+# %%
+# A noise covariance known only up to a factor (here 4 times the true one) fails the
+# residual checks; ``noise_scale="estimate"`` (``--estimate-noise-scale``) estimates
+# the factor of each equation from the record and rescales the intervals:
+scaled = pmlsm.identify(rec, noise_cov=4.0 * rec.noise_cov, noise_scale="estimate")
+for eq, s in scaled.noise_scale.items():
+    print(f"{eq}: noise scale {s['scale']:.3f}, 95% interval "
+          f"[{s['interval'][0]:.3f}, {s['interval'][1]:.3f}] (true 0.25)")
+print("sd with the estimated scale / sd with the true noise:",
+      np.round(scaled.posterior.std / post.std, 3))
+
+# %%
+# Short records
+# -------------
+# The normal (sandwich) intervals are large-sample intervals. On a record of a few
+# voltage steps the objective is far from quadratic and they are too narrow (they
+# covered 0.2-0.7 on the inductances, ``benchmarks/bench_pmlsm_short.py``);
+# :meth:`~bingham_bayes.pmlsm.identify.IdentificationResult.intervals` widens them by
+# the profile of the objective and keeps them positive, unbounded where the record does
+# not bound a parameter, and the ``large_sample`` check says when to use them. On the
+# first 1,000 samples (three voltage steps):
+short = pmlsm.identify(rec.slice(0, 1000))
+slo, shi = short.posterior.interval(0.95)
+plo, phi = short.intervals(0.95)
+for name, a, b, c, d, t in zip(("L_d", "L_q", "R", "Psi_PM"), slo, shi, plo, phi,
+                               motor.theta, strict=True):
+    print(f"{name:7s} normal [{a:.3g}, {b:.3g}]  short-record safe [{c:.3g}, {d:.3g}]"
+          f"  truth {t:.3g}")
+print([c.name for c in short.checks if c.failed])
+
+# %%
+# A longer or more strongly excited record narrows the intervals; a proper prior
 # (``--prior FILE``) states what is known beforehand.
 import shutil
 
