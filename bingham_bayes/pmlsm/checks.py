@@ -140,6 +140,24 @@ class Check:
         The p-value where the check is a test.
     message : str
         Plain words: what was measured, against what, and the likely cause.
+
+    Examples
+    --------
+    The checks of a clean 75 ms record (1/10 of the eq. 7.25 noise) pass; the residuals
+    of each voltage equation match the noise covariance (the noise scale ``measured``
+    is close to 1):
+
+    >>> import numpy as np
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> u = pmlsm.prgs(1500, T_s=T_s, T_u=17.24e-3, rng=0)
+    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> res = pmlsm.identify(rec, record_every=0)
+    >>> c = {c.name: c for c in res.checks}["residual_eq1"]
+    >>> c.severity, round(c.measured, 1), c.failed
+    ('ok', 1.0, False)
+    >>> sorted(c.to_json())
+    ['check', 'expected', 'measured', 'message', 'p_value', 'severity']
     """
 
     name: str
@@ -169,6 +187,20 @@ class InconsistentRecordError(ValueError):
     ----------
     checks : tuple of Check
         The failed checks of severity ``"error"``.
+
+    Examples
+    --------
+    A record identified with 4 times its noise covariance is refused, naming the checks:
+
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> u = pmlsm.prgs(1500, T_s=T_s, T_u=17.24e-3, rng=0)
+    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> try:
+    ...     pmlsm.identify(rec, noise_cov=4 * rec.noise_cov, record_every=0)
+    ... except pmlsm.InconsistentRecordError as exc:
+    ...     print([c.name for c in exc.checks], isinstance(exc, ValueError))
+    ['residual_eq1', 'residual_eq2'] True
     """
 
     def __init__(self, message: str, checks: tuple[Check, ...]):

@@ -96,6 +96,20 @@ class FileOrigin:
     metadata : dict
         The metadata's ``format``, ``version`` and ``T_s`` as stored (keys absent
         where the file has none).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> rec = pmlsm.simulate(p, pmlsm.prgs(50, T_s=T_s, T_u=17.24e-3, rng=0), T_s=T_s,
+    ...                      noise_cov=pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     back = pmlsm.read_csv(pmlsm.write_csv(rec, Path(tmp) / "run.csv"))
+    >>> o = back.origin
+    >>> o.T_s_from, o.t.shape, o.metadata["version"], back.slice(0, 10).origin.t.shape
+    ('metadata', (50,), 1, (10,))
     """
 
     source: str
