@@ -19,6 +19,7 @@ Usage::
 
     python benchmarks/bench_pmlsm_checks.py [--records 300] [--scale-records 200]
     # -> benchmarks/results/bench_pmlsm_checks.json
+    python benchmarks/bench_pmlsm_checks.py --table   # its markdown tables
 """
 
 from __future__ import annotations
@@ -67,7 +68,11 @@ def main() -> None:
     ap.add_argument("--scale-records", type=int, default=200)
     ap.add_argument("--samples", type=int, default=20_000)
     ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
+    ap.add_argument("--table", action="store_true", help="print the tables of the last run")
     args = ap.parse_args()
+    if args.table:
+        print(table(json.loads(OUT.read_text())))
+        return
     theta = pmlsm.PMLSMParams.table_7_1().theta
     load0 = os.getloadavg()
     t_start = time.perf_counter()
@@ -182,6 +187,46 @@ def main() -> None:
     OUT.write_text(json.dumps({"meta": meta, "cells": cells, "noise_scale": scale_out},
                               indent=2) + "\n")  # fmt: skip
     print(f"wrote {OUT}")
+
+
+def table(res: dict) -> str:
+    """Markdown tables of a run: false-note rates per check; the noise-scale option."""
+    m = res["meta"]
+    cells = res["cells"]
+    names = list(cells[0]["checks"])
+    head = "| check | " + " | ".join(
+        f"noise {c['noise_scale']:g}: failed / records (95% CI)" for c in cells) + " |"
+    lines = [f"Clean records ({m['command']}; {m['date_utc']}, commit {m.get('commit')}, "
+             f"{m['machine']}, load {m['loadavg'][0][0]:.1f}; {cells[0]['samples']} samples, "
+             f"first {cells[0]['identification_samples']} identify, flat prior):", "", head,
+             "|---|" + "---|" * len(cells)]  # fmt: skip
+    for n in names:
+        row = f"| {n} |"
+        for c in cells:
+            v = c["checks"].get(n)
+            row += (" - |" if v is None else f" {v['failed']}/{v['records']} "
+                    f"({v['rate_ci95'][0]:.3f}-{v['rate_ci95'][1]:.3f}) |")
+        lines.append(row)
+    lines += ["", "| p-values under the null | " + " | ".join(
+        f"noise {c['noise_scale']:g}: < 0.05, < 0.01, KS p" for c in cells) + " |",
+        "|---|" + "---|" * len(cells)]  # fmt: skip
+    for n in cells[0]["p_values"]:
+        row = f"| {n} |"
+        for c in cells:
+            v = c["p_values"].get(n)
+            row += (" - |" if v is None else f" {v['below_0.05']:.3f}, {v['below_0.01']:.3f}, "
+                    f"{v['ks_uniform_p']:.2g} |")
+        lines.append(row)
+    ns = res.get("noise_scale", {})
+    if ns:
+        lines += ["", "| noise covariance given | records | flagged without the option | "
+                  "95% coverage with `noise_scale='estimate'` [L_d, L_q, R, Psi_PM] | scale "
+                  "interval covers |", "|---|---|---|---|---|"]  # fmt: skip
+        for f, v in ns.items():
+            lines.append(f"| {float(f):g} x true | {v['records']} | {v['flagged_without']} | "
+                         + ", ".join(f"{c:.3f}" for c in v["coverage95_with"]) + " | "
+                         + ", ".join(f"{c:.3f}" for c in v["scale_interval_coverage"]) + " |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ Usage::
 
     python benchmarks/bench_pmlsm_short.py [--records 200]
     # -> benchmarks/results/bench_pmlsm_short.json
+    python benchmarks/bench_pmlsm_short.py --table   # its markdown table
 """
 
 from __future__ import annotations
@@ -56,7 +57,11 @@ def main() -> None:
     ap.add_argument("--records", type=int, default=200)
     ap.add_argument("--lengths", type=int, nargs="+", default=[300, 1000, 3000])
     ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
+    ap.add_argument("--table", action="store_true", help="print the table of the last run")
     args = ap.parse_args()
+    if args.table:
+        print(table(json.loads(OUT.read_text())))
+        return
     theta = pmlsm.PMLSMParams.table_7_1().theta
     rows = []
     load0 = os.getloadavg()
@@ -117,6 +122,29 @@ def main() -> None:
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
     print(f"wrote {OUT}")
+
+
+def table(res: dict) -> str:
+    """Markdown table of a run (coverage per parameter [L_d, L_q, R, Psi_PM])."""
+    m = res["meta"]
+
+    def f(v):
+        return "-" if v is None else ", ".join(f"{c:.2f}" for c in v)
+
+    lines = [f"Short records ({m['command']}; {m['date_utc']}, commit {m.get('commit')}, "
+             f"{m['machine']}, load {m['loadavg'][0][0]:.1f}; flat prior; 95% coverage "
+             "per parameter [L_d, L_q, R, Psi_PM]):", "",
+             "| noise / eq. 7.25 | samples | records | normal (sandwich) | short-record safe "
+             "(`intervals()`) | of which unbounded | large_sample note | normal where no "
+             "note (records) |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in res["rows"]:
+        note = r["large_sample_note_rate"]
+        lines.append(f"| {r['noise_scale']:g} | {r['samples']} | {r['formed']}/{r['records']} "
+                     f"| {f(r['coverage95_sandwich'])} | {f(r['coverage95_profile'])} | "
+                     f"{f(r['profile_unbounded'])} | {'-' if note is None else f'{note:.2f}'} "
+                     f"| {f(r['coverage95_sandwich_where_no_note'])} "
+                     f"({r['records_without_note']}) |")  # fmt: skip
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
