@@ -75,6 +75,11 @@ def main() -> None:
         return
     theta = pmlsm.PMLSMParams.table_7_1().theta
     load0 = os.getloadavg()
+    try:  # the commit that runs (before the work)
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip()  # fmt: skip
+    except OSError:
+        commit = None
     t_start = time.perf_counter()
     n_id = int(round(args.samples * 0.7))
     cells = []
@@ -171,11 +176,6 @@ def main() -> None:
                                                        axis=0).tolist()}  # fmt: skip
         print(f"noise cov x {f:g}: flagged without the option {flagged}/{len(rows)}, coverage "
               f"with it {np.round(cov, 3).tolist()}")
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip()  # fmt: skip
-    except OSError:
-        commit = None
     meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "machine": platform.processor() or platform.machine(), "commit": commit,
             "loadavg": [load0, os.getloadavg()], "prior": "flat",

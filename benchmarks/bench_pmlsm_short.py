@@ -65,6 +65,11 @@ def main() -> None:
     theta = pmlsm.PMLSMParams.table_7_1().theta
     rows = []
     load0 = os.getloadavg()
+    try:  # the commit that runs (before the work)
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=False).stdout.strip()  # fmt: skip
+    except OSError:
+        commit = None
     t0 = time.perf_counter()
     for noise in args.noise:
         for n in args.lengths:
@@ -107,11 +112,6 @@ def main() -> None:
                   f" | large_sample note {row['large_sample_note_rate']:.2f}, sandwich where "
                   f"none {fmt(row['coverage95_sandwich_where_no_note'])} "
                   f"({len(cs_ok)})", flush=True)  # fmt: skip
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip()  # fmt: skip
-    except OSError:
-        commit = None
     meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "machine": platform.processor() or platform.machine(), "commit": commit,
             "loadavg": [load0, os.getloadavg()], "prior": "flat",
