@@ -225,6 +225,11 @@ def test_t_column_and_sidecar(clean, tmp_path):
     def fmt(meta):
         meta["format"], meta["version"] = "someone else's log", 7
 
+    def slow(meta):
+        meta["T_s"] = 2 * T_S  # the sidecar contradicts the t column by a factor of 2
+
+    c = _failed(pmlsm.read_csv(_csv(rec, tmp_path / "slow.csv", meta_edit=slow)))["t_column"]
+    assert c.severity == "note" and "0.5 times T_s" in c.message
     other = pmlsm.read_csv(_csv(rec, tmp_path / "fmt.csv", meta_edit=fmt))
     msg = _failed(other)["sidecar"].message
     assert "someone else's log" in msg and "version 7" in msg
@@ -296,3 +301,13 @@ def test_cli_estimates_the_noise_scale(record_file, tmp_path, capsys):
     for eq in ("eq1", "eq2"):
         lo, hi = s["noise_scale"][eq]["interval"]
         assert lo < 0.25 < hi
+
+
+def test_cli_simulate_defaults_seed_5_is_flagged_as_weakly_informed(tmp_path, capsys):
+    """Full eq. 7.25 noise, 7,000 identification samples: L_d 5 sd off -> large_sample."""
+    path = tmp_path / "r.csv"
+    assert main(["pmlsm", "simulate", "--output", str(path), "--seed", "5"]) == 0
+    out = tmp_path / "o"
+    assert main(["pmlsm", "identify", str(path), "--output", str(out), "--no-joint",
+                 "--no-plots", "--no-progress"]) == 0  # fmt: skip
+    assert "check large_sample (note)" in capsys.readouterr().out
