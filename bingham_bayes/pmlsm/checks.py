@@ -92,7 +92,7 @@ import numpy as np
 from scipy import stats
 
 from .model import CHANNELS
-from .synthesis import THETA_NAMES, _entries, _forms
+from .synthesis import THETA_NAMES, _entries
 
 __all__ = [
     "Check",
@@ -408,7 +408,8 @@ def _sidecar(origin: Any) -> Check:
 def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: np.ndarray,
                         noise_cov: np.ndarray, T_s: float, pole_pitch: float,
                         form: str = "midpoint", forgetting: float = 1.0,
-                        fit_correction: float = 0.0) -> dict[str, float]:  # fmt: skip
+                        fit_correction: float = 0.0, Q: float | None = None,
+                        max_rows: int | None = None) -> dict[str, float]:  # fmt: skip
     r"""Return the standardised residual sum of one equation and its lag-aware null moments.
 
     Parameters
@@ -431,6 +432,12 @@ def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: n
         Row weights :math:`\lambda^{K-1-k}`.
     fit_correction : float, optional
         :math:`\mathrm{tr}(H^{-1}J)`, the expected drop of ``Q`` at the MAP.
+    Q : float, optional
+        :math:`t^T C t` when the caller has the Gram matrix (the estimator's); default
+        summed over the rows here.
+    max_rows : int, optional
+        Estimate the null's moments on every ``s``-th row, ``s = ceil(K / max_rows)``
+        (they vary slowly along a record); default all rows.
 
     Returns
     -------
@@ -441,12 +448,14 @@ def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: n
     S = np.asarray(noise_cov, dtype=float)
     ent = _entries(form, T_s, pole_pitch)
     sl = slice(0, 4) if eq == 1 else slice(4, 9)
+    Pm, Qm = ent.P[sl], ent.Q[sl]
     t = np.append(np.asarray(theta, dtype=float), -1.0)
     b = float(t @ Sigma @ t)
     coef = ent.c[sl] * t  # residual r = sum_j coef_j alpha_j beta_j
     fin = np.isfinite(sig).all(axis=1)
     valid = fin[:-1] & fin[1:]  # rows whose two samples are finite
     K = int(np.count_nonzero(valid))
+    n_rows = sig.shape[0] - 1
     if K == 0:
         nan = float("nan")
         return {"Q": nan, "mean": nan, "var": nan, "scale": nan, "dof": nan, "p_value": nan,
@@ -455,38 +464,68 @@ def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: n
     if forgetting != 1.0:  # row k is weighted lambda^(rows after it)
         after = K - np.cumsum(valid)
         weights *= forgetting ** after.astype(float)
-    Q = sv = sv2 = sc2 = 0.0
+    x = np.where(np.isfinite(sig), sig, 0.0)
+
+    def forms(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rr = np.concatenate([x[k], x[k + 1], np.ones((k.size, 1))], axis=1)  # [s(k); s(k+1); 1]
+        return rr @ Pm.T, rr @ Qm.T
+
+    def loadings(k: np.ndarray) -> np.ndarray:
+        # first-order noise loadings of r on [s(k); s(k+1)]: sum_j coef_j (alpha_j b_j + beta_j a_j)
+        al, be = forms(k)
+        return (al * coef) @ Qm[:, :10] + (be * coef) @ Pm[:, :10]
+
     chunk = 50_000
-    prev_gc = prev_w = None
-    for lo in range(0, sig.shape[0] - 1, chunk):
-        hi = min(lo + chunk, sig.shape[0] - 1)
-        part = sig[lo : hi + 1]
-        part = np.where(np.isfinite(part), part, 0.0)
-        alpha, beta = _forms(part, ent)
-        a, bb = alpha[:, sl], beta[:, sl]
-        r = (a * bb) @ coef
-        # first-order noise loadings of r on [s(k-1); s(k)]: sum_j coef_j (alpha_j b_j + beta_j a_j)
-        G = (a * coef) @ ent.Q[sl, :10] + (bb * coef) @ ent.P[sl, :10]
-        Gp, Gc = G[:, :5], G[:, 5:]
-        v = np.sum((Gp @ S) * Gp, axis=1) + np.sum((Gc @ S) * Gc, axis=1)
-        c = np.sum((Gc[:-1] @ S) * Gp[1:], axis=1)
-        w = weights[lo:hi]
-        Q += float(np.sum(w * r * r))
+    if Q is None:
+        Q = 0.0
+        for lo in range(0, n_rows, chunk):
+            k = np.arange(lo, min(lo + chunk, n_rows))
+            al, be = forms(k)
+            r = (al * be) @ coef
+            Q += float(np.sum(weights[k] * r * r))
+    stride = 1 if max_rows is None else max(1, -(-n_rows // int(max_rows)))
+    sel = np.arange(0, n_rows, stride)
+    sv = sv2 = sc2 = ws = 0.0
+    for lo in range(0, sel.size, chunk):
+        k = sel[lo : lo + chunk]
+        G = loadings(k)
+        w = weights[k]
+        ws += float(np.sum(w))
+        v = np.sum((G[:, :5] @ S) * G[:, :5], axis=1) + np.sum((G[:, 5:] @ S) * G[:, 5:], axis=1)
         sv += float(np.sum(w * v))
         sv2 += float(np.sum(w * w * v * v))
-        sc2 += float(np.sum(c * c * w[:-1] * w[1:]))
-        if prev_gc is not None:  # the pair of rows across the chunk boundary
-            c0 = float(prev_gc @ S @ Gp[0])
-            sc2 += c0 * c0 * prev_w * w[0]
-        prev_gc, prev_w = Gc[-1], w[-1]
-    # the plug-in loadings carry the noise's own share; scale them to the exact mean b
-    k = float(np.sum(weights)) * b / sv if sv > 0 else 1.0
-    mean = sv * k / b - fit_correction
-    var = (2.0 * sv2 + 4.0 * sc2) * k * k / (b * b)
+        k1 = k[k + 1 < n_rows]
+        if k1.size:  # the pair (k, k+1) shares sample k+1
+            G1 = loadings(k1 + 1)
+            c = np.sum((G[: k1.size, 5:] @ S) * G1[:, :5], axis=1)
+            sc2 += float(np.sum(c * c * weights[k1] * weights[k1 + 1]))
+    # the plug-in loadings carry the noise's own share: scale them to the exact mean b per
+    # row; the sums over every stride-th row stand for the sums over all rows
+    kk = ws * b / sv if sv > 0 else 1.0
+    total = float(np.sum(weights))
+    mean = total - fit_correction
+    var = (2.0 * sv2 + 4.0 * sc2) * kk * kk / (b * b) * (total / ws if ws > 0 else 1.0)
     Qs = Q / b
     nu = 2.0 * mean * mean / var if var > 0 else float("nan")
     return {"Q": Qs, "mean": mean, "var": var, "scale": Qs / mean if mean > 0 else float("nan"),
             "dof": nu, "p_value": _two_sided_scaled_chi2(Qs, mean, var), "rows": int(K)}
+
+
+#: Rows on which identify() evaluates the residual null's moments (every s-th row beyond).
+NULL_ROWS = 8192
+
+
+def equation_statistics(est, eq: int, theta: np.ndarray, Sigma: np.ndarray, sig: np.ndarray,
+                        H: np.ndarray, J: np.ndarray) -> dict[str, float]:  # fmt: skip
+    """:func:`residual_statistics` of an estimator's equation, ``Q`` from its Gram matrix."""
+    e = est._eq1 if eq == 1 else est._eq2
+    t = np.append(np.asarray(theta, dtype=float), -1.0)
+    C = -2.0 * e.Omega - est._prior_scale() * e._Rp  # the rows' (weighted) Gram matrix
+    return residual_statistics(sig, theta, eq, Sigma=Sigma, noise_cov=est.noise_cov,
+                               T_s=est.T_s, pole_pitch=est.pole_pitch, form=est.form,
+                               forgetting=est.forgetting,
+                               fit_correction=_fit_correction(H, J, theta, Sigma),
+                               Q=float(t @ C @ t), max_rows=NULL_ROWS)  # fmt: skip
 
 
 def _residual_check(eq: int, st: dict, scale_given: bool) -> Check:
@@ -698,10 +737,7 @@ def check_identification(result, sig: np.ndarray, *, prior=None, scale_estimated
     out = []
     for eq, th, S, H, Jj in ((1, la.theta_1, result.Sigma_1, la.H_1, la.J[:3, :3]),
                              (2, la.theta_2, result.Sigma_2, la.H_2, la.J[3:, 3:])):  # fmt: skip
-        st = residual_statistics(sig, th, eq, Sigma=S, noise_cov=est.noise_cov, T_s=est.T_s,
-                                 pole_pitch=est.pole_pitch, form=est.form,
-                                 forgetting=est.forgetting,
-                                 fit_correction=_fit_correction(H, Jj, th, S))  # fmt: skip
+        st = equation_statistics(est, eq, th, S, sig, H, Jj)
         out.append(_residual_check(eq, st, scale_estimated))
     out.append(_equations_agree(la))
     out.append(_physical_range(result.posterior))

@@ -440,10 +440,7 @@ def identify(
         scales = {}
         for eq, th, S, H, Jj in ((1, la.theta_1, sc.Sigma_1, la.H_1, la.J[:3, :3]),
                                  (2, la.theta_2, sc.Sigma_2, la.H_2, la.J[3:, 3:])):  # fmt: skip
-            st = ck.residual_statistics(
-                sig, th, eq, Sigma=S, noise_cov=noise, T_s=T_s, pole_pitch=pole_pitch,
-                form=form, forgetting=est.forgetting,
-                fit_correction=ck._fit_correction(H, Jj, th, S))  # fmt: skip
+            st = ck.equation_statistics(est, eq, th, S, sig, H, Jj)
             c = st["scale"]
             if not (math.isfinite(c) and c > 0):
                 raise ValueError(f"the noise scale of voltage equation {eq} cannot be "
