@@ -21,6 +21,14 @@ are re-formed from the streamed statistics with :math:`M_{ab} \to \sqrt{c_a c_b}
 M_{ab}` and :math:`V_{ab} \to c_a c_b V_{ab}` (``a``, ``b`` Gram entries of equations
 with scales :math:`c_a`, :math:`c_b`): exact for a common factor on the whole noise
 covariance, a first-order account of different factors per equation.
+
+Measured (``python benchmarks/bench_pmlsm_checks.py``: 200 Tab. 7.1 records of 20,000
+samples, the first 14,000 identify, 1/10 of the eq. 7.25 noise, flat prior): identified
+with the noise covariance 1/4 or 4 times the true one, every record is refused by the
+residual checks without the option, and with it the 95% intervals cover 0.955, 0.940,
+0.945, 0.960 on ``[L_d, L_q, R, Psi_PM]`` (the same as with the true noise covariance);
+the scale's 95% interval covered the true factor on 0.94 (equation 1) and 0.935
+(equation 2) of them.
 """
 
 from __future__ import annotations

@@ -32,10 +32,28 @@ parameters are positive by definition, so the truncation at 0 loses no coverage.
 profile minimum is the smallest generalized eigenvalue of :math:`(B^T R_j B, B^T
 \Sigma_j B)`, :math:`B` a basis of :math:`\{t: t_a = -\theta_a t_{m+1}\}`.
 
-Measured (flat prior, Tab. 7.1 motor, the thesis's input; ``python
-benchmarks/bench_pmlsm_short.py``): see the table in that benchmark's results and
-``papers/thesis/README.md``. With a proper prior the posterior's own interval is returned
-(the profile is the data's alone).
+Measured (flat prior, Tab. 7.1 motor, the thesis's input, 200 records per cell; ``python
+benchmarks/bench_pmlsm_short.py``), 95% coverage of ``[L_d, L_q, R, Psi_PM]``:
+
+=====  =======  ==========================  ==========================  ===============
+noise  samples  normal (sandwich)           this interval               unbounded above
+=====  =======  ==========================  ==========================  ===============
+1/10   300      0.66, 0.38, 0.91, 0.97      0.94, 0.98, 0.96, 0.99      0.83-0.94
+1/10   1,000    0.91, 0.84, 0.92, 0.93      1.00, 0.97, 0.96, 0.96      0.18-0.65
+1/10   3,000    0.95, 0.91, 0.96, 0.96      0.97, 0.96, 0.97, 0.97      0.00-0.13
+1      300      0.34, 0.22, 0.89, 0.94      0.94, 0.98, 0.96, 0.99      0.91-0.98
+1      1,000    0.58, 0.46, 0.94, 0.94      0.94, 0.94, 0.97, 0.98      0.68-0.89
+1      3,000    0.82, 0.69, 0.93, 0.85      0.99, 0.95, 0.95, 0.92      0.34-0.86
+=====  =======  ==========================  ==========================  ===============
+
+Where it can be trusted: there, with a flat prior; the price is width -- on records of
+a few voltage steps most upper ends are unbounded, because the record does not bound the
+parameter. ``Psi_PM`` (from equation 2 alone, where it is correlated with the weakly
+informed ``L_d``) is widened also where the fused interval would do (2.5 times on the
+4,000-sample record of the motor tutorial). The ``large_sample`` check
+(:mod:`.checks`) fires where this interval is more than 1.5 times as wide as the normal
+one: that is the record-length rule. With a proper prior the posterior's own interval is
+returned (the profile is the data's alone).
 """
 
 from __future__ import annotations
