@@ -26,7 +26,8 @@ Measured (``python benchmarks/bench_pmlsm_checks.py``: 200 Tab. 7.1 records of 2
 samples, the first 14,000 identify, 1/10 of the eq. 7.25 noise, flat prior): identified
 with the noise covariance 1/4 or 4 times the true one, every record is refused by the
 residual checks without the option, and with it the 95% intervals cover 0.955, 0.940,
-0.945, 0.960 on ``[L_d, L_q, R, Psi_PM]`` (the same as with the true noise covariance);
+0.945, 0.960 on ``[L_d, L_q, R, Psi_PM]`` (0.953, 0.943, 0.943, 0.963 with the true
+noise covariance on 300 such records);
 the scale's 95% interval covered the true factor on 0.94 (equation 1) and 0.935
 (equation 2) of them.
 """
