@@ -45,15 +45,20 @@ The checks
     :math:`\mathbb E Q = \sum_k v_k / b - \mathrm{tr}(H_j^{-1} J_{jj})` (the MAP's
     fit, from the sandwich pieces) and :math:`\mathrm{Var}\, Q = (2\sum v_k^2 + 4 \sum
     c_k^2) / b^2`; the p-value (two-sided) is that of the scaled :math:`\chi^2` with
-    these moments. :math:`\hat c_j = Q_j / \mathbb E Q` estimates the factor on the
-    noise covariance that fits the data.
+    these moments (verified against Monte Carlo in the tests). :math:`\hat c_j = Q_j /
+    \mathbb E Q` estimates the factor on the noise covariance that fits the data.
+    ``identify`` takes :math:`t^T C_j t` from the estimator's Gram matrix and the
+    moments from at most :data:`NULL_ROWS` rows (every s-th row of a longer record).
 ``equations_agree``
     The two equations' estimates of ``[L_d, L_q, R]`` agree within their joint
     sandwich covariance (:math:`\chi^2_3`). A position or pole pitch in the wrong unit
     scales the speed terms, so equation 1 reads ``L_q`` and equation 2 ``L_d`` off by
     the unit's factor.
 ``physical_range``
-    The MAPs of ``L_d``, ``L_q``, ``R``, ``Psi_PM`` are positive.
+    The MAPs of ``L_d``, ``L_q``, ``R``, ``Psi_PM`` are positive, or below 0 by less
+    than their noise allows (3.09 sd, p = 1e-3): the data do not say a parameter is
+    negative (a sign convention). A non-positive MAP within its noise is a weak record,
+    which ``large_sample`` reports.
 ``large_sample``
     The normal (sandwich) intervals are large-sample intervals; they are trusted where
     the short-record safe interval of each parameter (the sandwich widened by the
