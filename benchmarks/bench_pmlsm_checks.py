@@ -182,7 +182,7 @@ def main() -> None:
             "wall_s": time.perf_counter() - t_start,
             "command": "python benchmarks/bench_pmlsm_checks.py " + " ".join(
                 f"--{k.replace('_', '-')} {v if not isinstance(v, list) else ' '.join(map(str, v))}"
-                for k, v in vars(args).items())}  # fmt: skip
+                for k, v in vars(args).items() if k != "table")}  # fmt: skip
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({"meta": meta, "cells": cells, "noise_scale": scale_out},
                               indent=2) + "\n")  # fmt: skip
