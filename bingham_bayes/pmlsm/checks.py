@@ -84,7 +84,17 @@ The checks
     :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`: from 1/2 to 3 times it (the MAP's own error
     adds to the floor; an error beyond a factor 10).
 
-Measured false-note rates on clean records are in ``benchmarks/bench_pmlsm_checks.py``.
+Measured false-note rates (``python benchmarks/bench_pmlsm_checks.py``: 300 clean Tab. 7.1
+records of 20,000 samples per noise level, the first 14,000 identify, flat prior): at 1/10
+and 1 of the eq. 7.25 noise every consistency check failed on at most 2 of 300 (0.7%;
+``residual_eq2`` 2, ``validation`` 2 of 295 at the full noise, ``prior_distance`` 1 with
+a prior drawn around the truth, the others 0). The residual p-values are uniform (KS p
+0.77-0.91; 7% below 0.05: slightly liberal); ``equations_agree`` is not uniform at the
+full noise (KS p 1e-7) but never reached the note level. ``large_sample`` fired on 0 of
+300 at 1/10 and on 299 of 300 at the full noise, where the normal intervals covered L_q
+and Psi_PM 0.87 and 0.86. ``channel_noise``, ``position_range``, ``time_scale``,
+``excitation`` never fired. A noise covariance 1/4 or 4 times the true one was refused on
+200 of 200 records.
 """
 
 from __future__ import annotations
