@@ -41,10 +41,9 @@ from ._cli_common import (
 PARAM_NAMES = ("L_d", "L_q", "R", "Psi_PM")
 T_U_IDENT = 17.24e-3  # hold period of the identification inputs, Tab. 7.1 run [s]
 T_U_VALID = 10.2e-3  # hold period of the validation inputs [s]
-# below this many identification samples the intervals were measured too narrow on
-# simulated Tab. 7.1 records (flat prior, 10 seeds: coverage of L_d, L_q 0-0.7 at 20-1,000
-# samples, 0.9-1.0 at 3,000; python benchmarks/bench_pmlsm_short.py)
-SHORT_RECORD = 3000
+#: Layout of summary.json: 2 adds ``schema_version``, ``checks`` and ``noise_scale`` (the
+#: record checked against its noise model); 1 was the unversioned layout before.
+SCHEMA_VERSION = 2
 
 IDENTIFY_DESCRIPTION = """\
 Identify [L_d, L_q, R, Psi_PM] (SI: H, H, Ohm, Wb) of a permanent-magnet linear motor
@@ -70,6 +69,15 @@ prior (--prior):
   FILE       a normal prior from a JSON file {"mean": [4 numbers], "cov": [[4 x 4]] or
              [4 variances]} or an NPZ file with the arrays mean and cov (SI units).
   --prior-mean and --prior-cov together give a normal prior on the command line.
+
+checks: the record is checked against its noise model and units once, after the
+identification (residuals of each voltage equation against the noise covariance, the
+noise of each channel, the position range, the t column against T_s, the metadata's
+format and version, the two equations' agreement, positive MAPs, the time scale, the
+prior against the data, the validation MSE against the noise floor). A failed check is
+a note in the output and in summary.json ("checks", "notes"); a gross inconsistency
+(p < 1e-6, a factor over 10 between measured and modelled noise, a pure-noise record)
+is refused with exit status 2 naming the check, unless --allow-inconsistent is given.
 """
 
 
@@ -218,7 +226,8 @@ def _surrogate_reason(res, n: int) -> str | None:
 
 
 def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every: int,
-              joint: bool, progress: bool, source: str) -> _Identified:  # fmt: skip
+              joint: bool, progress: bool, source: str, allow_inconsistent: bool = False,
+              noise_scale: str = "given") -> _Identified:  # fmt: skip
     """Run :func:`bingham_bayes.pmlsm.identify` (the command line's only call of it).
 
     The online posterior is the result; the joint posterior of both equations comes with
@@ -239,7 +248,8 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     # kernel before the clock starts: us_per_sample is the identification's alone
     kernel = prepare(announce=sys.stderr)
     kw = {"prior": prior.normal, "forgetting": forgetting, "form": form,
-          "record_every": record_every}  # fmt: skip
+          "record_every": record_every, "allow_inconsistent": allow_inconsistent,
+          "noise_scale": noise_scale}  # fmt: skip
     n = len(rec)
     cb, close = _progress_bar(n, progress)
     t0 = time.perf_counter()
@@ -320,6 +330,9 @@ def _explain_failure(exc: ValueError, prior: _Prior) -> str:
     for k, axis in (("1", "d-axis voltage equation (u_d)"), ("2", "q-axis voltage equation (u_q)")):
         msg = msg.replace(f"`Sigma_{k}`", f"the noise covariance of the {axis}, synthesized "
                           "from the noise covariance (--noise-cov or the file's),")  # fmt: skip
+    msg = msg.replace("allow_inconsistent=True", "--allow-inconsistent")
+    msg = msg.replace("(noise_scale='estimate', --estimate-noise-scale)",
+                      "(--estimate-noise-scale)")
     if prior.normal is None:
         msg = msg.replace(
             "pass a proper `prior`",
@@ -357,18 +370,25 @@ def _validate_theta(theta, rec_val, skip: int):
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("error", message=_FP_WARNINGS, category=RuntimeWarning)
-            return validate(th, rec_val, skip=skip), None
+            vr = validate(th, rec_val, skip=skip)
     except ValueError as exc:
         return None, f"not validated: {exc}"
     except (RuntimeWarning, ArithmeticError) as exc:
         return None, (f"not validated: simulating the currents with this estimate leaves "
                       f"double precision ({exc or 'a division by zero'})")  # fmt: skip
+    if not np.isfinite(vr.mse):
+        return None, ("not validated: the simulated currents overflow (electrical time "
+                      f"constants L/R of {th[0] / th[2]:.3g} s and {th[1] / th[2]:.3g} s "
+                      f"against T_s = {rec_val.T_s:.3g} s)")  # fmt: skip
+    return vr, None
 
 
 def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, output: Path,
                         plots: bool, validate: bool, split: float, progress: bool,
                         record_every: int, joint: bool, source: str,
-                        provenance: dict) -> dict:  # fmt: skip
+                        provenance: dict, allow_inconsistent: bool = False,
+                        noise_scale: str = "given") -> dict:  # fmt: skip
+    from .pmlsm import checks as pmchecks
     from .pmlsm.identify import summarize
 
     n = len(rec)
@@ -385,11 +405,16 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         rec_id, rec_val = rec, None
     ident = _identify(rec_id, prior=prior, forgetting=forgetting, form=form,
                       record_every=record_every, joint=joint, progress=progress,
-                      source=source)  # fmt: skip
+                      source=source, allow_inconsistent=allow_inconsistent,
+                      noise_scale=noise_scale)  # fmt: skip
     res = ident.result
     summary: dict = summarize(res.posterior, ident.joint)
+    plo, phi = res.intervals(0.95)  # short-record safe (sandwich union profile, positive)
+    for j, name in enumerate(PARAM_NAMES):
+        summary[name]["interval95_profile"] = [float(v) if np.isfinite(v) else None
+                                               for v in (plo[j], phi[j])]  # fmt: skip
     truth = None if rec.params is None else rec.params.theta
-    out: dict = {**summary}
+    out: dict = {"schema_version": SCHEMA_VERSION, **summary}
     q1, q2 = res.surrogates
     out["prior"] = prior.to_json()
     out["joint"] = {
@@ -413,17 +438,8 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         "surrogates_note": _surrogate_reason(res, len(rec_id)),
     }  # fmt: skip
     out["run"] = provenance
-    notes = []
-    if res.posterior.mean[0] <= 0 or res.posterior.mean[1] <= 0:
-        notes.append("the MAP has a non-positive inductance, which no motor has: the record "
-                     "is too short or too weakly excited for its noise, and the intervals "
-                     "of such a result are not to be trusted")  # fmt: skip
-    if len(rec_id) < SHORT_RECORD:
-        notes.append(f"{len(rec_id)} identification samples are few: the intervals rest on "
-                     "large-sample theory and were measured too narrow on records of fewer "
-                     f"than about {SHORT_RECORD} samples of the Tab. 7.1 motor (a few voltage "
-                     "steps); a longer record makes them trustworthy")  # fmt: skip
-    out["notes"] = notes
+    checks = list(res.checks)
+    out["noise_scale"] = res.noise_scale
     if truth is not None:
         out["truth"] = dict(zip(PARAM_NAMES, truth.tolist(), strict=True))
     v_map = None
@@ -445,8 +461,17 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
             if key == "mse_map":
                 v_map = vr
         out["validation"] = val
+        checks.append(pmchecks.check_validation(
+            val["mse_map"], rec.noise_cov, samples=len(rec_val) - skip))  # fmt: skip
     else:
         out["validation"] = None
+    out["checks"] = [c.to_json() for c in checks]
+    out["notes"] = [_note(c) for c in checks if c.failed]
+    try:
+        pmchecks.raise_if_gross(checks[-1:], allow=allow_inconsistent,
+                                option="--allow-inconsistent")  # fmt: skip
+    except ValueError as exc:
+        raise CLIError(f"{source}: {exc}") from None
     try:
         out["plots"] = _write_outputs(out, res, truth, rec_val, v_map, output, plots)
     except OSError as exc:
@@ -454,6 +479,13 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         raise CLIError(f"--output {output}: cannot write {what} ({exc.strerror or exc}); "
                        "the folder is as it was") from None  # fmt: skip
     return out
+
+
+def _note(check) -> str:
+    """Return a failed check as one plain-words line: name, message, measured, expected."""
+    m = "" if check.measured is None else f"; measured {check.measured:.4g}"
+    return (f"check {check.name} ({check.severity}): {check.message} (expected: "
+            f"{check.expected}{m})")
 
 
 def _write_outputs(out: dict, res, truth, rec_val, v_map, output: Path, plots: bool) -> list:
@@ -536,6 +568,19 @@ def print_table(summary: dict, truth: np.ndarray | None, file=None) -> None:
           file=file)  # fmt: skip
 
 
+def print_profile_intervals(summary: dict, file=None) -> None:
+    """Print the short-record safe 95% intervals (``interval95_profile``) in display units."""
+    file = sys.stdout if file is None else file
+    units = {"L_d": ("uH", 1e6), "L_q": ("uH", 1e6), "R": ("mOhm", 1e3), "Psi_PM": ("mWb", 1e3)}
+    parts = []
+    for name in PARAM_NAMES:
+        lo, hi = summary[name]["interval95_profile"]
+        u, f = units[name]
+        parts.append(f"{name} [{lo * f:.4g}, {'inf' if hi is None else f'{hi * f:.4g}'}] {u}")
+    print("95% intervals safe on short records (sandwich widened by the profile, kept "
+          "positive): " + ", ".join(parts), file=file)  # fmt: skip
+
+
 def print_notes(summary: dict, file=None) -> None:
     file = sys.stdout if file is None else file
     ident = summary["identification"]
@@ -615,6 +660,14 @@ def add_parser(sub) -> None:
                      help="use every sample for identification, no validation")
     idf.add_argument("--no-joint", action="store_true", help="skip the joint/sandwich posterior")
     idf.add_argument("--no-progress", action="store_true")
+    # record checks and the noise scale (bingham_bayes.pmlsm.checks / .noise_scale)
+    idf.add_argument("--allow-inconsistent", action="store_true",
+                     help="identify a record that grossly contradicts its noise model or "
+                     "units anyway (the failed checks stay in the output as notes)")
+    idf.add_argument("--estimate-noise-scale", action="store_true",
+                     help="estimate the scale of each voltage equation's noise covariance "
+                     "from the record (the noise covariance is then known only up to a "
+                     "factor) and widen or narrow the intervals accordingly")
     idf.set_defaults(func=pmlsm_identify)
 
 
@@ -713,9 +766,12 @@ def pmlsm_identify(args: argparse.Namespace) -> int:
         plots=not args.no_plots, validate=validate, split=args.validation_split,
         progress=not args.no_progress, record_every=args.record_every, joint=not args.no_joint,
         source=str(path), provenance=run_provenance(args.argv, seeds),
+        allow_inconsistent=args.allow_inconsistent,
+        noise_scale="estimate" if args.estimate_noise_scale else "given",
     )  # fmt: skip
     print(f"prior: {prior.description}")
     print_table(summary, None if rec.params is None else rec.params.theta)
+    print_profile_intervals(summary)
     print_notes(summary)
     v = summary["validation"]
     if v is not None and v["mse_map"] is not None:

@@ -17,7 +17,10 @@ Modules
 - :mod:`.sandwich` -- the lag-aware (delta-method sandwich) posteriors and their
   measured calibration;
 - :mod:`.identify` -- :func:`identify` (a whole record) and
-  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9.
+  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9;
+- :mod:`.checks` -- the record checked against its noise model and units
+  (:class:`Check`, :class:`InconsistentRecordError`); :mod:`.noise_scale` -- the noise
+  level estimated from the record; :mod:`.profile` -- intervals honest on short records.
 
 The names are resolved on first use (PEP 562): ``import bingham_bayes.pmlsm`` loads no
 submodule; ``pmlsm.identify`` and ``pmlsm.validate`` are the callable modules.
@@ -27,6 +30,7 @@ from .._lazy import attach as _attach
 
 # module -> the public names it defines
 _HOMES = {
+    "checks": ("Check", "InconsistentRecordError"),
     "estimator": ("PMLSMRGTLS", "Trajectory"),
     "identify": ("IdentificationResult", "summarize", "table_7_1_prior"),
     "io": ("read_csv", "read_npz", "sidecar_path", "write_csv", "write_npz"),
@@ -43,6 +47,11 @@ _HOMES = {
 
 
 __all__ = [
+    "Check",
+    "InconsistentRecordError",
+    "checks",
+    "noise_scale",
+    "profile",
     "CHANNELS",
     "TABLE_7_1_NOISE_COV",
     "TABLE_7_1_T_S",

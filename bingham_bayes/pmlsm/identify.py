@@ -22,6 +22,8 @@ the posteriors and the plots live in :mod:`.estimator`, :mod:`.sandwich` and
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -31,6 +33,9 @@ from numpy.typing import ArrayLike
 
 from .. import _callable_module
 from ..distributions.normal import Normal
+from . import checks as ck
+from . import noise_scale as ns
+from . import sandwich
 from .estimator import BACKENDS, PMLSMRGTLS, Trajectory, _record_every
 from .model import CHANNELS, MeasurementRecord, PMLSMParams
 from .plots import plot_surrogates, plot_trajectory
@@ -104,6 +109,16 @@ class IdentificationResult:
         The synthesized-measurement covariances used.
     n_skipped : int
         Non-finite samples skipped.
+    checks : tuple of Check
+        The record checked against its noise model and units
+        (:mod:`~bingham_bayes.pmlsm.checks`); empty with ``checks=False``.
+    noise_scale : dict or None
+        With ``noise_scale="estimate"``: per equation (``"eq1"``, ``"eq2"``) the
+        estimated factor on the noise covariance (``scale``), its 95% ``interval`` and
+        degrees of freedom ``dof``; ``None`` otherwise.
+    lag_aware : LagAware or None
+        The sandwich pieces behind ``posterior`` (rescaled with an estimated noise
+        scale); used by :meth:`intervals`.
 
     Examples
     --------
@@ -141,6 +156,41 @@ class IdentificationResult:
     Sigma_1: np.ndarray
     Sigma_2: np.ndarray
     n_skipped: int
+    checks: tuple = ()
+    noise_scale: dict | None = None
+    lag_aware: Any = None
+
+    def intervals(self, confidence: float = 0.95, *,
+                  method: Literal["profile", "sandwich"] = "profile"):  # fmt: skip
+        """Per-parameter intervals: short-record safe (``"profile"``) or normal.
+
+        Parameters
+        ----------
+        confidence : float, optional
+            Level in (0, 1).
+        method : {"profile", "sandwich"}, optional
+            ``"profile"`` (default): the sandwich interval widened by the profile of
+            each parameter's best equation and kept positive
+            (:func:`~bingham_bayes.pmlsm.profile.profile_intervals`; the upper bound is
+            ``inf`` where the record does not bound the parameter); ``"sandwich"``: the
+            online posterior's normal interval.
+
+        Returns
+        -------
+        low, high : numpy.ndarray, shape (4,)
+        """
+        if method == "sandwich":
+            return self.posterior.interval(confidence)
+        if method != "profile":
+            raise ValueError(f"`method` must be 'profile' or 'sandwich'; got {method!r}")
+        from .profile import profile_intervals
+
+        return profile_intervals(self, confidence, lag_aware=self.lag_aware)
+
+    @property
+    def notes(self) -> list[str]:
+        """Plain-words messages of the failed checks (notes and allowed errors)."""
+        return [c.message for c in self.checks if c.failed]
 
     def summary(self) -> dict[str, dict[str, Any]]:
         """Per-parameter ``map``, ``sd``, ``interval95`` (SI) of the online and joint posteriors.
@@ -150,9 +200,15 @@ class IdentificationResult:
         dict
             ``{name: {"map": float, "sd": float, "interval95": [low, high]}}`` for
             ``L_d, L_q, R, Psi_PM``; with a joint posterior also ``"joint_map"``,
-            ``"joint_sd"`` and ``"joint_interval95"``.
+            ``"joint_sd"`` and ``"joint_interval95"``; and ``"interval95_profile"``
+            (:meth:`intervals`; ``None`` for an unbounded end).
         """
-        return summarize(self.posterior, self.joint)
+        out = summarize(self.posterior, self.joint)
+        lo, hi = self.intervals(0.95)
+        for j, name in enumerate(THETA_NAMES):
+            out[name]["interval95_profile"] = [
+                float(v) if math.isfinite(v) else None for v in (lo[j], hi[j])]
+        return out
 
 
 def summarize(post: Normal, joint: Normal | None = None) -> dict[str, dict[str, Any]]:
@@ -199,6 +255,9 @@ def identify(
     joint: bool = True,
     chunk: int = 20_000,
     progress: Callable[[int], None] | None = None,
+    checks: bool = True,
+    allow_inconsistent: bool = False,
+    noise_scale: Literal["given", "estimate"] = "given",
 ) -> IdentificationResult:
     r"""Run PMLSM-RGTLS over a whole record (streaming internally).
 
@@ -242,6 +301,21 @@ def identify(
         Samples per kernel call (between ``progress`` callbacks).
     progress : callable, optional
         Called with the number of samples done after every chunk.
+    checks : bool, optional
+        Check the record against its noise model and units (default): the raw samples
+        before the work, the result after it, once per record
+        (:mod:`~bingham_bayes.pmlsm.checks`); failed checks are in ``result.checks``
+        and ``result.notes``.
+    allow_inconsistent : bool, optional
+        Return a result even when a check finds a gross inconsistency (p below 1e-6,
+        a factor over 10 between measured and modelled noise, a pure-noise record);
+        default ``False``: raise :class:`~bingham_bayes.pmlsm.checks.InconsistentRecordError`.
+    noise_scale : {"given", "estimate"}, optional
+        ``"given"`` (default): the noise covariance is taken as it is. ``"estimate"``:
+        its scale is estimated per voltage equation from the residuals
+        (:mod:`~bingham_bayes.pmlsm.noise_scale`) and the posteriors are re-formed with
+        it (the MAPs barely change, the intervals widen or narrow); the estimate and its
+        interval are in ``result.noise_scale``.
 
     Returns
     -------
@@ -254,20 +328,29 @@ def identify(
     (flat prior, 20,000 samples, 40 seeds) the online 95% intervals cover 0.93-0.97 with
     sd / rms error 0.94-1.16 at 1/1000 to 1/10 of the eq. (7.25) noise (0.75-0.93 at the
     full noise, where the errors are no longer Gaussian); see
-    ``python -m papers.thesis calibration``. On short records they are too narrow: with
-    10 seeds at 20-1,000 samples (a few voltage steps of the thesis's input) they covered
-    0-0.7 on L_d and L_q, 0.9-1.0 from 3,000 samples on
-    (``python benchmarks/bench_pmlsm_short.py``).
+    ``python -m papers.thesis calibration``. On short records they are too narrow (a few
+    voltage steps of the thesis's input: they covered 0.2-0.7 on L_d and L_q at 300-1,000
+    samples); :meth:`IdentificationResult.intervals` widens them by the profile of the
+    objective and keeps them positive, and the ``large_sample`` check says when the
+    normal ones are not to be used (``python benchmarks/bench_pmlsm_short.py``).
+
+    The record is checked against its noise model and units once, after the record
+    (:mod:`~bingham_bayes.pmlsm.checks`; the streaming kernel is untouched): the failed
+    checks are in ``result.checks`` / ``result.notes``, a gross inconsistency raises
+    :class:`~bingham_bayes.pmlsm.checks.InconsistentRecordError` (a ``ValueError``)
+    unless ``allow_inconsistent=True``.
 
     Raises
     ------
     ValueError
         Before any work: for missing ``T_s`` / ``pole_pitch`` / ``noise_cov``,
         ``T_s <= 0``, an indefinite ``noise_cov`` (e.g. eq. 7.27), bad shapes or
-        options, a non-finite sample with ``nonfinite="raise"``, or a record too weakly
-        excited for its noise (the message says which column and what to change). After
-        the record: if the online posterior cannot be formed (a flat prior and too few
-        rows to inform every parameter).
+        options, a non-finite sample with ``nonfinite="raise"``, a record too weakly
+        excited for its noise (the message says which column and what to change), or
+        grossly inconsistent with its noise model (:class:`InconsistentRecordError`,
+        e.g. pure noise). After the record: if the online posterior cannot be formed (a
+        flat prior and too few rows to inform every parameter), or for a gross
+        inconsistency found then (unless ``allow_inconsistent=True``).
 
     Examples
     --------
@@ -305,6 +388,8 @@ def identify(
             ) from exc
     if noise_cov is None:
         raise ValueError("`noise_cov` is required (the data do not give it)")
+    if noise_scale not in ("given", "estimate"):
+        raise ValueError(f"`noise_scale` must be 'given' or 'estimate'; got {noise_scale!r}")
     if isinstance(prior, str):
         if prior != "table_7_1":
             raise ValueError(f"`prior` must be a Normal, None or 'table_7_1'; got {prior!r}")
@@ -323,6 +408,11 @@ def identify(
     sc, T_s, pole_pitch, noise = record_covariances(
         noise_cov, data if isinstance(data, MeasurementRecord) else sig, T_s=T_s,
         pole_pitch=pole_pitch, form=form, sig=sig)
+    found: list = []
+    if checks:
+        found = ck.check_signals(sig, noise, T_s=T_s, pole_pitch=pole_pitch,
+                                 origin=getattr(data, "origin", None))  # fmt: skip
+        ck.raise_if_gross(found, allow=allow_inconsistent)
     est = PMLSMRGTLS(sc.Sigma_1, sc.Sigma_2, noise_cov=noise, T_s=T_s, pole_pitch=pole_pitch,
                      prior=prior, theta0=theta0, form=form, forgetting=forgetting,
                      nonfinite=nonfinite, backend=backend)  # fmt: skip
@@ -344,17 +434,44 @@ def identify(
             "flat prior the record must inform every parameter; pass a proper `prior` or use "
             "a longer, more strongly excited record"
         ) from None
+    la = est.lag_aware
+    scales = None
+    if noise_scale == "estimate":
+        scales = {}
+        for eq, th, S, H, Jj in ((1, la.theta_1, sc.Sigma_1, la.H_1, la.J[:3, :3]),
+                                 (2, la.theta_2, sc.Sigma_2, la.H_2, la.J[3:, 3:])):  # fmt: skip
+            st = ck.equation_statistics(est, eq, th, S, sig, H, Jj)
+            c = st["scale"]
+            if not (math.isfinite(c) and c > 0):
+                raise ValueError(f"the noise scale of voltage equation {eq} cannot be "
+                                 f"estimated from {st['rows']} rows")  # fmt: skip
+            scales[f"eq{eq}"] = {"scale": c, "interval": list(ns.scale_interval(st)),
+                                 "dof": st["dof"]}  # fmt: skip
+        la = ns.rescaled_lag_aware(est, scales["eq1"]["scale"], scales["eq2"]["scale"])
+        try:
+            post = sandwich.online_posterior(la, prior)
+        except ValueError as exc:
+            raise ValueError(f"the online posterior cannot be formed with the estimated "
+                             f"noise scale ({exc})") from None  # fmt: skip
     joint_post, joint_error = None, None
     if joint:
         try:
-            joint_post = est.joint_posterior
+            joint_post = sandwich.joint_posterior(la, prior)
         except ValueError as exc:
             joint_error = f"the joint posterior could not be formed after {est.n_rows} rows: {exc}"
-    return IdentificationResult(
+    surrogates = est.surrogates if scales is None else (la.surrogate(1), la.surrogate(2))
+    result = IdentificationResult(
         posterior=post, joint=joint_post, joint_error=joint_error,
-        laplace=est.laplace_posterior, surrogates=est.surrogates, trajectory=traj,
+        laplace=est.laplace_posterior, surrogates=surrogates, trajectory=traj,
         estimator=est, Sigma_1=sc.Sigma_1, Sigma_2=sc.Sigma_2, n_skipped=est.n_skipped,
+        noise_scale=scales, lag_aware=la,
     )  # fmt: skip
+    if checks:
+        found += ck.check_identification(result, sig, prior=prior, lag_aware=la,
+                                         scale_estimated=scales is not None)  # fmt: skip
+        result = dataclasses.replace(result, checks=tuple(found))
+        ck.raise_if_gross(found, allow=allow_inconsistent)
+    return result
 
 
 # ``bingham_bayes.pmlsm.identify(...)`` calls :func:`identify` and stays this module.

@@ -50,6 +50,7 @@ import math
 import warnings
 import zipfile
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,7 @@ from .model import (
 )
 
 __all__ = [
+    "FileOrigin",
     "MissingMetadataError",
     "TRUTH_COLUMNS",
     "units",
@@ -78,6 +80,48 @@ __all__ = [
 TRUTH_COLUMNS: tuple[str, ...] = tuple(f"{c}_true" for c in CHANNELS) + ("v_true",)
 _FORMAT = "bingham-bayes pmlsm record"
 _VERSION = 1
+
+
+@dataclass(frozen=True)
+class FileOrigin:
+    """What a record's file said beyond the signals (kept for the record checks).
+
+    Attributes
+    ----------
+    source : str
+        The file.
+    t : numpy.ndarray or None
+        The file's ``t`` column [s] (``None`` without one).
+    T_s_from : {"argument", "metadata", "t column"}
+        Where the record's ``T_s`` came from.
+    metadata : dict
+        The metadata's ``format``, ``version`` and ``T_s`` as stored (keys absent
+        where the file has none).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> rec = pmlsm.simulate(p, pmlsm.prgs(50, T_s=T_s, T_u=17.24e-3, rng=0), T_s=T_s,
+    ...                      noise_cov=pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     back = pmlsm.read_csv(pmlsm.write_csv(rec, Path(tmp) / "run.csv"))
+    >>> o = back.origin
+    >>> o.T_s_from, o.t.shape, o.metadata["version"], back.slice(0, 10).origin.t.shape
+    ('metadata', (50,), 1, (10,))
+    """
+
+    source: str
+    t: np.ndarray | None
+    T_s_from: str
+    metadata: dict
+
+    def slice(self, s: slice) -> FileOrigin:
+        """Return this origin with the ``t`` column restricted to the samples ``s``."""
+        return FileOrigin(self.source, None if self.t is None else self.t[s], self.T_s_from,
+                          self.metadata)  # fmt: skip
 
 
 class MissingMetadataError(ValueError):
@@ -392,7 +436,9 @@ def _build(
     meta_source: str | None = None,
 ) -> MeasurementRecord:
     T = T_s if T_s is not None else meta.get("T_s")
+    T_from = "argument" if T_s is not None else "metadata"
     if T is None and "t" in cols and cols["t"].shape[0] >= 2:
+        T_from = "t column"
         dt = np.diff(cols["t"])
         T = float(np.mean(dt))
         if not np.allclose(dt, T, rtol=1e-6, atol=0.0):
@@ -417,6 +463,8 @@ def _build(
             noise_cov=noise_cov if noise_cov is not None else meta.get("noise_cov"),
             params=None if params is None else params_from_dict(params),
             truth=truth,
+            origin=FileOrigin(source, cols.get("t"), T_from,
+                              {k: meta[k] for k in ("format", "version", "T_s") if k in meta}),
         )
     except (ValueError, TypeError) as exc:
         msg = str(exc)
