@@ -201,12 +201,21 @@ def row_recursive(d):
 def row_pmlsm(d):
     r = d["results"]
     cli = r["cli_end_to_end"]
+    w = r.get("whole_run")
+    if w is None:  # a JSON of before the whole-run measurement: the slope only
+        head = (f"`pmlsm identify` slope {cli['us_per_sample_median']:.2f} us/sample (303173 vs "
+                f"3000 samples, fixed {cli['fixed_seconds_median']:.1f} s)")
+    else:
+        first = w.get("first_run_fresh_install")
+        head = (f"`pmlsm identify` whole run {w['npz_long']['us_per_sample_whole_median']:.2f} "
+                f"us/sample on 303173 samples (target {w['target_long_us_per_sample']}), "
+                f"{w['npz_short']['wall_s_median']:.2f} s on 3000 (target "
+                f"{w['target_short_s']}); slope {cli['us_per_sample_median']:.2f}"
+                + ("" if first is None else f"; first run +{first['compile_s']:.0f} s compile"))
     return (
         "bench_pmlsm",
         "numpy reference (same run)",
-        f"`pmlsm identify` end to end {cli['us_per_sample_median']:.2f} us/sample (303173 vs "
-        f"3000 samples, fixed {cli['fixed_seconds_median']:.1f} s; target "
-        f"{d['target_us_per_sample']}); kernel {r['numba_update']['us_per_sample_min']:.2f}, "
+        f"{head}; kernel {r['numba_update']['us_per_sample_min']:.2f}, "
         f"posterior every sample {r['numba_posterior_every_sample']['us_per_sample_min']:.2f}; "
         f"numpy/compiled {r['ratio_numpy_over_numba_update']:.0f}x",
         f"{d['date']}, pinned core {d['machine'].get('pinned_cpu', '')}, load "

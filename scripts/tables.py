@@ -127,6 +127,12 @@ def _from(path: str, func: str) -> Callable[[dict], str]:
     return render
 
 
+def _inner(block: str) -> str:
+    """Return the text between the first and the last line of a block with its markers."""
+    lines = block.split("\n")
+    return "\n".join(lines[1:-1]) + "\n"
+
+
 def _thesis_rows(d: dict) -> str:
     """Render the comparison rows of one ``python -m papers.thesis FIG`` JSON."""
     from papers.thesis._runner import _fmt
@@ -165,6 +171,20 @@ BLOCKS: list[Block] = [
           stamped=False, begin="<!-- bench_bingham:begin -->"),
     Block("fig7_7_7_9", "papers/thesis/README.md", "papers/thesis/results/fig7_7-7_9.json",
           _thesis_rows),
+    # blocks whose benchmark writes them itself (its own stamp line inside the block)
+    Block("bench_small_sample", "benchmarks/README.md",
+          "benchmarks/results/bench_small_sample.json",
+          lambda d: _module("benchmarks/bench_small_sample.py").markdown(d) + "\n",
+          stamped=False, begin="<!-- bench_small_sample:begin -->"),
+    Block("bench_scatter", "benchmarks/README.md", "benchmarks/results/bench_scatter.json",
+          lambda d: _module("benchmarks/bench_scatter.py").markdown(d) + "\n",
+          stamped=False, begin="<!-- bench_scatter:begin -->"),
+    Block("noise-model", "benchmarks/README.md", "benchmarks/results/bench_noise_model.json",
+          _from("benchmarks/bench_noise_model.py", "table"), stamped=False,
+          begin="<!-- noise-model:start -->"),
+    Block("bench_pmlsm", "benchmarks/README.md", "benchmarks/results/bench_pmlsm.json",
+          lambda d: _inner(_module("benchmarks/bench_pmlsm.py").table(d)), stamped=False,
+          begin="<!-- bench_pmlsm:begin -->"),
 ]  # fmt: skip
 
 
