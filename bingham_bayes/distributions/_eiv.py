@@ -172,6 +172,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
+from . import _dask
 from ._interface import EIVFallbackWarning, EIVUnavailableError
 from .normal import Normal
 
@@ -260,7 +261,10 @@ def eiv_terms(posterior, theta: ArrayLike | None = None) -> dict:
     prior = getattr(posterior, "prior", None)
     n = _n_rows(posterior)
     if noise == "sigma":
-        if posterior.heteroscedastic:
+        if _dask.is_dask_rows(posterior._rows):  # [dask] one pass each (_dask.py)
+            H = -posterior._rows.kernel(th, 2)[2]
+            C = posterior._rows.eiv_c(t)
+        elif posterior.heteroscedastic:
             D, S, w = posterior._rows
             H = -_linalg.rows_ratio_derivatives(th, D, S, w)[2]
             St = np.einsum("nij,j->ni", S, t)

@@ -47,7 +47,7 @@ from ..tls import (
     _gtls_eig,
     as_row_sigmas,
 )
-from . import _bgtls_input, _eiv, _interface
+from . import _bgtls_input, _dask, _eiv, _interface
 from ._bgtls_angular import AngularForm
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
@@ -326,6 +326,11 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         >>> bool(lo[0] < 0.8 < hi[0])
         True
         """
+        if _dask.is_dask_array(D):  # [dask] rows in chunks, never materialised (_dask.py)
+            return _dask.bgtls_from_data(
+                cls, D, Sigma, row_var=row_var, prior=prior, forgetting=forgetting,
+                intercept=intercept, check_t_sigma=_check_t_sigma,
+            )
         D = _as_data(D, min_rows=0)
         N, n = D.shape
         kind, S = _bgtls_input.parse_noise(Sigma, row_var, N, n)
@@ -464,6 +469,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         if self._intercept and Sn.ndim == 3:
             Sn = _bgtls_input.with_intercept_sigma(Sn)
         Sn = as_row_sigmas(Sn, M, n, name="Sigma_new")
+        if _dask.is_dask_rows(self._rows):  # [dask] (_dask.py)
+            raise TypeError(_dask.NO_UPDATE)
         D0, S0, w0 = self._rows
         out = self._from_rows(
             np.concatenate([D0, D]),
@@ -504,6 +511,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
     @property
     def Sigma(self) -> np.ndarray:  # noqa: N802
         """Noise covariance, ``(m + 1, m + 1)``, or ``(N, m + 1, m + 1)`` per row."""
+        if _dask.is_dask_rows(self._rows):  # [dask] a lazy (N, n, n) array (_dask.py)
+            return self._rows.sigma()
         return (self._Sigma if self._rows is None else self._rows[1]).copy()
 
     @property
@@ -540,6 +549,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             if np.any(self._Sigma[:-1, :-1]):
                 return False
             return bool(np.linalg.eigvalsh(-self._Omega[:-1, :-1])[0] > 0)
+        if _dask.is_dask_rows(self._rows):  # [dask] from the first pass (_dask.py)
+            return self._rows.is_proper()
         D, S, w = self._rows
         if np.any(S[:, :-1, :-1]):
             return False
@@ -554,6 +565,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
     @property
     def _gaussian(self) -> bool:
         """Noise-free regressors: the kernel is exactly quadratic in theta."""
+        if _dask.is_dask_rows(self._rows):  # [dask] from the first pass (_dask.py)
+            return not self._rows.noisy
         S = self._Sigma if self._rows is None else self._rows[1]
         return not np.any(S[..., :-1, :-1])
 
@@ -580,6 +593,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         """Value (and derivatives) of the log kernel at one or many theta."""
         if self._rows is None:
             out = _linalg.ratio_derivatives(theta, self._Omega, self._Sigma, order=order)
+        elif _dask.is_dask_rows(self._rows):  # [dask] one pass over the chunks (_dask.py)
+            out = self._rows.kernel(theta, order)
         else:
             D, S, w = self._rows
             out = rows_kernel(theta, D, S, w, order)
@@ -706,6 +721,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
                         theta0 = _gtls_eig(-self._Omega, self._Sigma, rtol=1e-10)
                     except ValueError:
                         theta0 = None
+        elif _dask.is_dask_rows(self._rows):  # [dask] from the first pass (_dask.py)
+            theta0 = self._rows.newton_start(self._prior is not None)
         else:
             D, S, w = self._rows
             theta0 = None

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from .. import _linalg, _validate
 from .. import tls as _tls
 from . import _btls_common as _c
-from . import _eiv, _interface
+from . import _dask, _eiv, _interface
 from ._marginals import Quadrature1D
 from ._vb1d import VBConvergenceWarning
 from .bingham import Bingham
@@ -151,7 +151,10 @@ class BTLSPosterior:
         if intercept:
             _c.refuse_intercept("BTLSPosterior")
         s2 = _c.noise_var(noise_var)
-        Om, N = _c.data_matrix(D, s2, "BTLSPosterior")
+        if _dask.is_dask_array(D):  # [dask] one pass over the chunks (_dask.py)
+            Om, N = _dask.data_matrix(D, s2, "BTLSPosterior")
+        else:
+            Om, N = _c.data_matrix(D, s2, "BTLSPosterior")
         phi = None
         if prior is not None:
             phi = _as_prior_matrix(prior, Om.shape)

@@ -26,7 +26,7 @@ from scipy import optimize
 from .. import _linalg, _validate
 from .. import tls as _tls
 from . import _btls_common as _c
-from . import _eiv, _interface
+from . import _dask, _eiv, _interface
 from ._exact import ExactQuadrature
 from ._vb1d import VBConvergenceWarning
 from .normal import Normal
@@ -158,7 +158,10 @@ class NormalPriorTLSPosterior(ExactQuadrature):
                 msg = str(exc).replace("`cov`", "`prior_cov`").replace("`mean`", "`prior_mean`")
                 raise ValueError(msg) from None
         s2 = _c.noise_var(noise_var)
-        Om, N = _c.data_matrix(D, s2, "NormalPriorTLSPosterior", min_rows=0)
+        if _dask.is_dask_array(D):  # [dask] one pass over the chunks (_dask.py)
+            Om, N = _dask.data_matrix(D, s2, "NormalPriorTLSPosterior", min_rows=0)
+        else:
+            Om, N = _c.data_matrix(D, s2, "NormalPriorTLSPosterior", min_rows=0)
         return cls(Om, prior, noise_var=s2, n_samples=N)
 
     def update(self, D_new: ArrayLike, *, forgetting: float = 1.0) -> NormalPriorTLSPosterior:
