@@ -62,6 +62,7 @@ from numpy.typing import ArrayLike
 
 from .. import _linalg, _validate
 from ..distributions.normal import Normal
+from . import _chunks
 
 __all__ = ["RecursiveEstimator", "STATE_FORMAT"]
 
@@ -164,8 +165,10 @@ class RecursiveEstimator:
 
         Parameters
         ----------
-        D : array_like, shape (M, m + 1)
-            Data rows, output last.
+        D : array_like of shape (M, m + 1), dask.array.Array, or iterable of blocks
+            Data rows, output last; or a Dask array of them (read one row chunk at a
+            time), or an iterable of row blocks (a generator, or a list of 2-D arrays),
+            see :mod:`bingham_bayes.recursive._chunks`.
 
         Returns
         -------
@@ -175,17 +178,18 @@ class RecursiveEstimator:
         Raises
         ------
         ValueError
-            If ``D`` has the wrong shape or a non-finite entry; nothing is absorbed.
+            If ``D`` (or a block of it) has the wrong shape or a non-finite entry;
+            nothing is absorbed (a block found bad mid-stream rolls the state back).
         FloatingPointError
             If a step fails numerically; the state is rolled back to before the call.
         """
-        D = _validate.as_finite_array(D, "D")
-        if D.ndim != 2 or D.shape[1] != self._m + 1:
-            raise ValueError(f"`D` must have shape (M, {self._m + 1}); got {D.shape}")
+        # [chunks] an array, a Dask array or a stream of row blocks (_chunks.py)
+        blocks = _chunks.row_blocks(D, self._m + 1)
         snapshot = self.state_dict()
         try:
-            for row in D:
-                self._step(row)
+            for block in blocks:
+                for row in block:
+                    self._step(row)
         except BaseException:
             self._load(snapshot)
             raise
