@@ -157,11 +157,14 @@ def _stack_blocks(fn, arrays, width: int) -> np.ndarray:
     return res
 
 
-def gram_summary(D, *, lam: float = 1.0, intercept: bool = False, name: str = "D") -> dict:
+def gram_summary(
+    D, *, lam: float = 1.0, intercept: bool = False, ranges: bool = False, name: str = "D"
+) -> dict:
     """One pass: weighted Gram matrix, row count, column ranges, finiteness.
 
     Returns ``{"gram", "N", "neff", "colmin", "colmax", "first_row"}`` for the rows
-    (with the column of ones inserted when ``intercept``). Raises the numpy path's
+    (with the column of ones inserted when ``intercept``; the column ranges only with
+    ``ranges``, else +-inf). Raises the numpy path's
     ``must be finite`` message (with where it was found) for a non-finite entry.
     """
     N, n = D.shape
@@ -176,8 +179,10 @@ def gram_summary(D, *, lam: float = 1.0, intercept: bool = False, name: str = "D
             blk = with_intercept_rows(blk)
         w = _weights(lam, N, start, start + blk.shape[0])
         G = _linalg.weighted_gram(blk, w) if blk.shape[0] else np.zeros((k, k))
-        if blk.shape[0]:
-            lo, hi, first = blk.min(axis=0), blk.max(axis=0), blk[0]
+        if blk.shape[0] and ranges:  # per column: a strided min(axis=0) is 20x slower
+            lo = np.array([blk[:, j].min() for j in range(k)])
+            hi = np.array([blk[:, j].max() for j in range(k)])
+            first = blk[0]
         else:
             lo, hi, first = np.full(k, np.inf), np.full(k, -np.inf), np.zeros(k)
         wsum = float(blk.shape[0]) if w is None else float(w.sum())
@@ -219,7 +224,7 @@ def check_no_constant_column(summary: dict, cls_name: str) -> None:
 def data_matrix(D, s2: float, cls_name: str, *, min_rows: int | None = None):
     """``_btls_common.data_matrix`` of a Dask array: ``(-D'D / (2 s^2), N)``, one pass."""
     D = as_dask_data(D, min_rows=min_rows)
-    summary = gram_summary(D)
+    summary = gram_summary(D, ranges=True)
     check_no_constant_column(summary, cls_name)
     return -summary["gram"] / (2.0 * s2), summary["N"]
 
