@@ -230,6 +230,25 @@ def data_matrix(D, s2: float, cls_name: str, *, min_rows: int | None = None):
 
 
 # ---------------------------------------------------------------------- per-row noise
+class _Layout:
+    """How a block of rows and noise becomes the numpy path's ``(D, S, w)`` (picklable)."""
+
+    def __init__(self, lam: float, N: int, intercept: bool, name: str):
+        self.lam, self.N, self.intercept, self.name = lam, N, intercept, name
+
+    def block(self, start, Db, Vb, *, check: bool):
+        if check:
+            S = _diag_stack(Vb) if Vb.ndim == 2 else Vb
+            S = as_row_sigmas(S, Db.shape[0], Db.shape[1], name=self.name)
+        else:
+            S = _diag_stack(Vb) if Vb.ndim == 2 else 0.5 * (Vb + np.swapaxes(Vb, 1, 2))
+        if self.intercept:
+            Db = with_intercept_rows(Db)
+            S = with_intercept_sigma(S)
+        w = _weights(self.lam, self.N, start, start + Db.shape[0])
+        return Db, S, (np.ones(Db.shape[0]) if w is None else w)
+
+
 class DaskRows:
     """Lazy per-row data of a heteroscedastic ``BGTLSPosterior``: rows, noise, weights.
 
@@ -243,23 +262,12 @@ class DaskRows:
         self.N = int(D.shape[0])
         self.n = int(D.shape[1]) + (1 if intercept else 0)
         self.m = self.n - 1
-
-    # -- one block as the numpy path holds it
-    def _block(self, start, Db, Vb, *, check: bool):
-        if check:
-            S = _diag_stack(Vb) if Vb.ndim == 2 else Vb
-            S = as_row_sigmas(S, Db.shape[0], Db.shape[1], name=self.name)
-        else:
-            S = _diag_stack(Vb) if Vb.ndim == 2 else 0.5 * (Vb + np.swapaxes(Vb, 1, 2))
-        if self.intercept:
-            Db = with_intercept_rows(Db)
-            S = with_intercept_sigma(S)
-        w = _weights(self.lam, self.N, start, start + Db.shape[0])
-        return Db, S, (np.ones(Db.shape[0]) if w is None else w)
+        # what a task needs (picklable, small): never the Dask arrays themselves
+        self._lay = _Layout(lam, self.N, intercept, name)
 
     def summary(self) -> dict:
         """First pass: checks, Gram matrix, mean covariance, whether Sigma_11 vanishes."""
-        n, N = self.n, self.N
+        n, N, lay = self.n, self.N, self._lay
         nd = self.V.ndim
         width = 3 + (nd + 1) + 2 * n * n + 2
 
@@ -274,13 +282,13 @@ class DaskRows:
             if Vb.ndim == 2 and np.any(Vb < 0):
                 bad = tuple(int(i) for i in np.argwhere(Vb < 0)[0])
                 raise ValueError(
-                    f"`{self.name}` must hold non-negative variances; entry "
+                    f"`{lay.name}` must hold non-negative variances; entry "
                     f"{(bad[0] + start, bad[1])} is {Vb[bad]:.3g}{FOUND}"
                 )
             try:
-                Db, S, w = self._block(start, Db, Vb, check=True)
+                Db, S, w = lay.block(start, Db, Vb, check=True)
             except ValueError as exc:  # name the global row
-                raise ValueError(_shift_row(str(exc), self.name, start) + FOUND) from None
+                raise ValueError(_shift_row(str(exc), lay.name, start) + FOUND) from None
             G = _linalg.weighted_gram(Db, w)
             Sw = np.einsum("n,nij->ij", w, S)
             noisy = float(np.any(S[:, :-1, :-1]))
@@ -327,10 +335,11 @@ class DaskRows:
 
     def sigma(self):
         """Return the per-row covariances as a lazy Dask array (N, n, n)."""
+        intercept = self.intercept
 
         def blk(Vb):
             S = _diag_stack(Vb) if Vb.ndim == 2 else 0.5 * (Vb + np.swapaxes(Vb, 1, 2))
-            return with_intercept_sigma(S) if self.intercept else S
+            return with_intercept_sigma(S) if intercept else S
 
         n = self.n
         if self.V.ndim == 2:
@@ -339,7 +348,7 @@ class DaskRows:
 
     def kernel(self, theta: np.ndarray, order: int):
         """``rows_kernel`` summed over the chunks (one pass); theta of shape (..., m)."""
-        m = self.m
+        m, lay = self.m, self._lay
         lead = theta.shape[:-1]
         flat = theta.reshape(-1, m)
         P = flat.shape[0]
@@ -347,7 +356,7 @@ class DaskRows:
         width = int(sum(sizes))
 
         def fn(start, Db, Vb):
-            Db, S, w = self._block(start, Db, Vb, check=False)
+            Db, S, w = lay.block(start, Db, Vb, check=False)
             parts = rows_kernel(flat, Db, S, w, order)
             return np.concatenate([np.ravel(p) for p in parts])
 
@@ -363,10 +372,10 @@ class DaskRows:
 
     def eiv_c(self, t: np.ndarray) -> np.ndarray:
         """``C = sum_i w_i K_i`` at ``t`` (``_eiv.eiv_terms``' per-row branch), one pass."""
-        m = self.m
+        m, lay = self.m, self._lay
 
         def fn(start, Db, Vb):
-            _, S, w = self._block(start, Db, Vb, check=False)
+            _, S, w = lay.block(start, Db, Vb, check=False)
             St = np.einsum("nij,j->ni", S, t)
             s = St @ t
             g = St[:, :-1]

@@ -222,3 +222,38 @@ def test_import_does_not_import_dask():
     code = "import sys, bingham_bayes; print('dask' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_per_row_covariances_with_forgetting(rows):
+    _, rv, D = rows
+    S = np.zeros((N, 2, 2))
+    S[:, 0, 0], S[:, 1, 1] = rv[:, 0], rv[:, 1]
+    S[:, 0, 1] = S[:, 1, 0] = 0.3 * np.sqrt(rv[:, 0] * rv[:, 1])
+    ref = BGTLSPosterior.from_data(D, S, forgetting=0.9995)
+    with dask.config.set(scheduler="synchronous"):
+        lazy = BGTLSPosterior.from_data(
+            da.from_array(D, chunks=700), da.from_array(S, chunks=(900, 2, 2)), forgetting=0.9995
+        )
+        _same(ref, lazy)
+    assert lazy.effective_samples == pytest.approx(ref.effective_samples, rel=RTOL)
+
+
+@pytest.mark.slow
+def test_local_cluster_of_processes(rows):
+    """Tasks are pickled to worker processes: they carry a layout, never the arrays."""
+    distributed = pytest.importorskip("distributed")
+    _, rv, D = rows
+    refs = [BGTLSPosterior.from_data(D, SIGMA), BGTLSPosterior.from_data(D, row_var=rv)]
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster),
+    ):
+        Dd = da.from_array(D, chunks=1000)
+        lazies = [
+            BGTLSPosterior.from_data(Dd, SIGMA),
+            BGTLSPosterior.from_data(Dd, row_var=da.from_array(rv, chunks=1000)),
+        ]
+        for ref, lazy in zip(refs, lazies, strict=True):
+            _same(ref, lazy)
