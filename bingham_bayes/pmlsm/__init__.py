@@ -17,11 +17,13 @@ Modules
 - :mod:`.sandwich` -- the lag-aware (delta-method sandwich) posteriors and their
   measured calibration;
 - :mod:`.identify` -- :func:`identify` (a whole record) and
-  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9.
+  :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9;
+- :mod:`.fleet` -- :func:`identify_many`, a fleet of records mapped with Dask.
 """
 
 from . import identify, validate  # callable modules: identify(...), validate(...)
 from .estimator import PMLSMRGTLS, Trajectory
+from .fleet import identify_many  # [fleet] Dask imported on first call
 from .identify import IdentificationResult, summarize, table_7_1_prior
 from .io import read_csv, read_npz, sidecar_path, write_csv, write_npz
 from .model import (
@@ -62,6 +64,7 @@ from .validate import (
 )
 
 __all__ = [
+    "identify_many",
     "CHANNELS",
     "TABLE_7_1_NOISE_COV",
     "TABLE_7_1_T_S",
