@@ -570,8 +570,9 @@ def add_parser(sub) -> None:
 
     idf = pms.add_parser("identify", help="identify [L_d, L_q, R, Psi_PM] from a record",
                          description=IDENTIFY_DESCRIPTION, formatter_class=raw)  # fmt: skip
-    idf.add_argument("data", metavar="DATA", type=path_text,
-                     help="record: CSV (columns i_d,i_q,u_d,u_q,l [A,A,V,V,mm]) or NPZ")
+    idf.add_argument("data", metavar="DATA", type=path_text, nargs="+",  # [fleet] nargs
+                     help="record: CSV (columns i_d,i_q,u_d,u_q,l [A,A,V,V,mm]) or NPZ; "
+                     "several, or a folder of them: a fleet run (see --scheduler)")
     idf.add_argument("--output", required=True, metavar="DIR", type=path_text,
                      help="folder for summary.json and the plots (created if missing)")
     idf.add_argument("--prior", default=None, metavar="flat|table-7.1|FILE", type=path_text,

@@ -50,7 +50,7 @@ import signal
 import sys
 
 from . import _cli_common as _common
-from . import _cli_demo, _cli_pmlsm, _startup
+from . import _cli_demo, _cli_fleet, _cli_pmlsm, _startup
 from ._cli_common import CLIError
 from ._version import __version__
 
@@ -90,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _cli_demo.add_parsers(sub)
     _cli_pmlsm.add_parser(sub)
+    _cli_fleet.extend(sub)  # [fleet] pmlsm identify of several records (_cli_fleet.py)
     return parser
 
 

@@ -41,7 +41,7 @@ def _record_files(records) -> list[Path]:
     files: list[Path] = []
     for r in records:
         p = Path(r)
-        if p.is_dir():
+        if os.path.isdir(p):  # False, not an OSError, for a name too long
             files += sorted(q for q in p.iterdir() if q.suffix.lower() in RECORD_SUFFIXES)
         else:
             files.append(p)
@@ -59,16 +59,28 @@ def _folders(files: list[Path], output: Path) -> list[Path]:
 
 
 def _complete(folder: Path) -> dict | None:
-    """Return the summary of a finished record, or None (absent, partial or another schema)."""
+    """Return the summary of a finished record, or None (absent, partial or another schema).
+
+    Two layouts count: :func:`identify_record`'s (``schema_version``) and that of the
+    command line's ``pmlsm identify`` (top-level parameters and ``identification``).
+    """
     try:
         s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if not isinstance(s, dict) or s.get("schema_version") != SUMMARY_SCHEMA:
+    if not isinstance(s, dict):
         return None
-    if not all(isinstance(s.get("parameters", {}).get(k), dict) for k in PARAMS):
+    if s.get("schema_version") != SUMMARY_SCHEMA and "identification" not in s:
+        return None  # neither this module's layout nor the command line's
+    p = _parameters(s)
+    if not all(isinstance(p.get(k), dict) and "map" in p[k] for k in PARAMS):
         return None
     return s
+
+
+def _parameters(summary: dict) -> dict:
+    """Per-parameter results of either layout (``parameters`` or top-level, as the CLI)."""
+    return summary.get("parameters", summary)
 
 
 def identify_record(path: str, folder: str, options: dict) -> dict:
@@ -128,7 +140,7 @@ def _task(run, path: str, folder: str, options: dict) -> dict:
 
 def _row(path: Path, status: str, summary: dict | None, error: str | None) -> dict:
     row: dict[str, Any] = {"record": str(path), "status": status}
-    params = (summary or {}).get("parameters", {})
+    params = _parameters(summary or {})
     for k in PARAMS:
         p = params.get(k, {})
         lo, hi = p.get("interval95", [None, None])

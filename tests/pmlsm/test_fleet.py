@@ -97,3 +97,37 @@ def test_local_process_pool(records, tmp_path):
     seq = fleet.identify_many(records, output=tmp_path / "a", progress=False, **OPTIONS)
     pool = fleet.identify_many(records, output=tmp_path / "b", jobs=2, progress=False, **OPTIONS)
     assert pool == seq
+
+
+def _cli(argv):
+    from bingham_bayes.cli import main
+
+    return main(argv)
+
+
+def test_cli_fleet_exit_codes_and_resume(records, tmp_path, capsys):
+    out = tmp_path / "cli"
+    opts = ["--no-plots", "--no-progress", "--record-every", "0"]
+    good = [str(records / "motor0.csv"), str(records / "motor1.npz")]
+    assert _cli(["pmlsm", "identify", *good, "--output", str(out), *opts]) == 0
+    rows = json.loads((out / "fleet.json").read_text())
+    assert [r["status"] for r in rows] == ["identified", "identified"]
+    summary = json.loads((out / "motor0" / "summary.json").read_text())
+    assert summary["L_d"]["map"] == rows[0]["L_d_map"] and "identification" in summary
+    # the folder, with the corrupt file: exit code 2, the good ones resumed
+    assert _cli(["pmlsm", "identify", str(records), "--output", str(out), *opts]) == 2
+    rows = json.loads((out / "fleet.json").read_text())
+    assert [r["status"] for r in rows] == ["error", "complete", "complete", "identified"]
+    assert "broken.csv" in capsys.readouterr().out
+
+
+def test_cli_unreachable_scheduler(records, tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(fleet, "CONNECT_TIMEOUT", "1s")
+    argv = ["pmlsm", "identify", str(records), "--output", str(tmp_path / "z"),
+            "--scheduler", "tcp://127.0.0.1:9", "--no-plots"]  # fmt: skip
+    code = _cli(argv)
+    err = capsys.readouterr().err
+    assert code != 0 and "--scheduler" in err and "cannot reach" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "z" / "fleet.json").exists()
