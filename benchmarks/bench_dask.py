@@ -123,6 +123,60 @@ def _run_case(name, path, rows, chunk) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _fleet(records: int, samples: int) -> dict:
+    """Fleet throughput: ``pmlsm.identify_many`` in this process, on 1 and 2 workers."""
+    import tempfile
+
+    import distributed
+
+    sys.path.insert(0, str(ROOT))
+    from bingham_bayes import pmlsm
+
+    p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    out: dict = {"records": records, "samples": samples, "runs": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "records"
+        folder.mkdir()
+        for k in range(records):
+            u = pmlsm.prgs(samples, T_s=T_s, T_u=17.24e-3, rng=k)
+            rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=pmlsm.TABLE_7_1_NOISE_COV, rng=100 + k)
+            pmlsm.write_npz(rec, folder / f"motor{k:03d}.npz")
+        kw = {"record_every": 0, "progress": False}
+        t0 = time.perf_counter()
+        pmlsm.identify_many(folder, output=Path(tmp) / "seq", **kw)
+        out["runs"].append({"how": "in process (sequential)", "wall_s": time.perf_counter() - t0})
+        for workers in (1, 2):
+            with (
+                distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None,
+                ) as cluster,
+                distributed.Client(cluster) as client,
+            ):
+                t0 = time.perf_counter()
+                pmlsm.identify_many(folder, output=Path(tmp) / f"w{workers}", scheduler=client,
+                                    **kw)  # fmt: skip
+                out["runs"].append({"how": f"LocalCluster, {workers} worker process(es)",
+                                    "wall_s": time.perf_counter() - t0})  # fmt: skip
+                t0 = time.perf_counter()  # again on the same workers: compiled, imported
+                pmlsm.identify_many(folder, output=Path(tmp) / f"w{workers}b",
+                                    scheduler=client, **kw)  # fmt: skip
+                out["runs"].append({"how": f"LocalCluster, {workers} worker process(es), "
+                                    "second run (warm workers)",
+                                    "wall_s": time.perf_counter() - t0})  # fmt: skip
+    for r in out["runs"]:
+        r["records_per_s"] = records / r["wall_s"]
+    return out
+
+
+def _fleet_entry(args) -> dict:
+    load = os.getloadavg()
+    f = _fleet(args.fleet_records, args.fleet_samples)
+    f.update(load=load, date=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+             command="python " + " ".join(sys.argv))  # fmt: skip
+    return f
+
+
 def table(d: dict) -> str:
     lines = [
         f"Machine {d['machine']}, {d['cpus']} cores shared, load {d['load_start'][0]:.1f} "
@@ -144,6 +198,20 @@ def table(d: dict) -> str:
         f"Per-chunk cost of the out-of-core pass: {d['per_chunk_s'] * 1e3:.1f} ms "
         f"({d['chunk']:,} rows).",
     ]
+    f = d.get("fleet")
+    if f:
+        lines += [
+            "",
+            f"Fleet: `pmlsm.identify_many` of {f['records']} simulated Tab. 7.1 records of "
+            f"{f['samples']:,} samples (full eq. 7.25 noise, numba kernel, compiled once per "
+            f"worker process inside the first run's timing; cluster start-up not timed); load "
+            f"{f['load'][0]:.1f}, {f['date']}.",
+            "",
+            "| how | wall (s) | records / s |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {r['how']} | {r['wall_s']:.2f} | {r['records_per_s']:.2f} |"
+                  for r in f["runs"]]  # fmt: skip
     tc = d["per_chunk_s"]
     lines += [
         "",
@@ -196,6 +264,10 @@ def main() -> None:
     ap.add_argument("--case", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--table", type=Path, default=None)
     ap.add_argument("--readme", action="store_true", help="with --table: update README.md")
+    ap.add_argument("--fleet-records", type=int, default=8)
+    ap.add_argument("--fleet-samples", type=int, default=20000)
+    ap.add_argument("--fleet-only", action="store_true",
+                    help="measure the fleet only, into the existing --output JSON")
     ap.add_argument("--output", type=Path, default=HERE / "results" / "bench_dask.json")
     args = ap.parse_args()
     if args.table is not None:
@@ -206,6 +278,13 @@ def main() -> None:
         return
     if args.case is not None:
         print(json.dumps(_case(args.case, str(args.dir), args.rows, args.chunk)))
+        return
+    if args.fleet_only:
+        d = json.loads(args.output.read_text())
+        d["fleet"] = _fleet_entry(args)
+        args.output.write_text(json.dumps(d, indent=1) + "\n")
+        write_readme(d)
+        print(table(d))
         return
     load0 = os.getloadavg()
     t_write = _write_store(args.dir, args.rows, args.chunk)
@@ -235,6 +314,8 @@ def main() -> None:
         "per_chunk_s": big["wall_s"] / big["chunks"],
         "command": "python " + " ".join(sys.argv),
     }
+    if args.fleet_records > 0:
+        out["fleet"] = _fleet_entry(args)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(out, indent=1) + "\n")
     write_readme(out)
