@@ -31,6 +31,9 @@ __all__ = ["SUMMARY_SCHEMA", "identify_many", "identify_record"]
 SUMMARY_SCHEMA = 1
 PARAMS = ("L_d", "L_q", "R", "Psi_PM")
 RECORD_SUFFIXES = (".csv", ".npz")
+# below this many samples the intervals were measured too narrow on simulated Tab. 7.1
+# records (python benchmarks/bench_pmlsm_short.py; the command line's note too)
+SHORT_RECORD = 3000
 #: How long to wait for a scheduler address to answer.
 CONNECT_TIMEOUT = "10s"
 
@@ -113,6 +116,12 @@ def identify_record(path: str, folder: str, options: dict) -> dict:
         notes.append(
             "the MAP has a non-positive inductance, which no motor has: the record is too "
             "short or too weakly excited for its noise"
+        )
+    if len(rec) < SHORT_RECORD:
+        notes.append(
+            f"{len(rec)} samples are few: the intervals rest on large-sample theory and were "
+            f"measured too narrow on records of fewer than about {SHORT_RECORD} samples of "
+            "the Tab. 7.1 motor"
         )
     if res.n_skipped:
         notes.append(f"{res.n_skipped} non-finite sample(s) skipped")
