@@ -237,9 +237,9 @@ def identify_many(
     problem = _atomic.dir_problem(out)
     if problem is not None:
         raise ValueError(f"`output` {out}: {problem}")
+    client = _client(scheduler)  # an unreachable address: refused before anything is made
     out.mkdir(parents=True, exist_ok=True)
     folders = _folders(files, out)
-    client = _client(scheduler)
     done = [_complete(f) for f in folders]
     todo = [i for i, s in enumerate(done) if s is None]
     tasks = [dask.delayed(_task)(run, str(files[i]), str(folders[i]), options) for i in todo]

@@ -86,7 +86,7 @@ def test_unreachable_scheduler_is_an_error_before_any_work(records, tmp_path, mo
         fleet.identify_many(
             records, output=tmp_path / "x", scheduler="tcp://127.0.0.1:9", progress=False
         )
-    assert not (tmp_path / "x" / "fleet.json").exists()
+    assert not (tmp_path / "x").exists()
     with pytest.raises(ValueError, match="`jobs`"):
         fleet.identify_many(records, output=tmp_path / "x", jobs=0)
     with pytest.raises(ValueError, match="no record"):
@@ -130,4 +130,4 @@ def test_cli_unreachable_scheduler(records, tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert code != 0 and "--scheduler" in err and "cannot reach" in err
     assert "Traceback" not in err
-    assert not (tmp_path / "z" / "fleet.json").exists()
+    assert not (tmp_path / "z").exists()
