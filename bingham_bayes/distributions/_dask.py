@@ -17,6 +17,12 @@ curvature and the EIV term of the interval) is one pass over the chunks. The fir
 validates the variances, finds non-finite entries, and sums the Gram matrix and the mean
 covariance that give the Newton start, as the numpy path does.
 
+Every number equals the in-memory path's to round-off (the same formulas on sums taken
+in another order; tested to 1e-10 relative), so the intervals' measured coverage (quoted
+in each ``interval`` docstring) is that of the in-memory intervals. The per-row path has
+no progress bar: each pass is one ``dask.compute`` (a ``dask.distributed`` dashboard, or
+``dask.diagnostics.ProgressBar`` on a local scheduler, shows it).
+
 The per-chunk statistics are stacked in chunk order and summed here in that order, so a
 result does not depend on the scheduler (threads, processes, synchronous or a
 ``dask.distributed`` cluster: whatever is active when the pass runs).
