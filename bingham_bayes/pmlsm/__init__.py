@@ -20,7 +20,8 @@ Modules
   :class:`IdentificationResult`; :mod:`.plots` -- Figs. 7.8 / 7.9;
 - :mod:`.checks` -- the record checked against its noise model and units
   (:class:`Check`, :class:`InconsistentRecordError`); :mod:`.noise_scale` -- the noise
-  level estimated from the record; :mod:`.profile` -- intervals honest on short records.
+  level estimated from the record; :mod:`.profile` -- intervals honest on short records;
+- :mod:`.fleet` -- :func:`identify_many`, a fleet of records mapped with Dask.
 
 The names are resolved on first use (PEP 562): ``import bingham_bayes.pmlsm`` loads no
 submodule; ``pmlsm.identify`` and ``pmlsm.validate`` are the callable modules.
@@ -32,6 +33,7 @@ from .._lazy import attach as _attach
 _HOMES = {
     "checks": ("Check", "InconsistentRecordError"),
     "estimator": ("PMLSMRGTLS", "Trajectory"),
+    "fleet": ("identify_many",),
     "identify": ("IdentificationResult", "summarize", "table_7_1_prior"),
     "io": ("read_csv", "read_npz", "sidecar_path", "write_csv", "write_npz"),
     "model": ("CHANNELS", "TABLE_7_1_NOISE_COV", "TABLE_7_1_T_S", "MeasurementRecord",
@@ -52,6 +54,7 @@ __all__ = [
     "checks",
     "noise_scale",
     "profile",
+    "identify_many",
     "CHANNELS",
     "TABLE_7_1_NOISE_COV",
     "TABLE_7_1_T_S",
