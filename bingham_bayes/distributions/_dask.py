@@ -391,6 +391,28 @@ class DaskRows:
         return np.sum(_stack_blocks(fn, [self.D, self.V], m * m), axis=0).reshape(m, m)
 
 
+    def weighted_moments(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """One pass: ``X' diag(v) X``, ``sum v_i S_i[:-1, :-1]``, ``sum v``, ``sum w``.
+
+        ``v_i = w_i / (t' S_i t)``: the fit's weights at ``t``, as the small-sample
+        correction of the default interval reads them (``_small_sample._moments``).
+        """
+        m, lay = self.m, self._lay
+
+        def fn(start, Db, Vb):
+            Db, S, w = lay.block(start, Db, Vb, check=False)
+            v = w / np.einsum("i,nij,j->n", t, S, t)
+            X = Db[:, :-1]
+            M = (X * v[:, None]).T @ X
+            Suu = np.einsum("n,nij->ij", v, S[:, :-1, :-1])
+            return np.concatenate([M.ravel(), Suu.ravel(), [v.sum(), w.sum()]])
+
+        tot = np.sum(_stack_blocks(fn, [self.D, self.V], 2 * m * m + 2), axis=0)
+        M = tot[: m * m].reshape(m, m)
+        Suu = tot[m * m : 2 * m * m].reshape(m, m)
+        return M, Suu, float(tot[-2]), float(tot[-1])
+
+
 def _shift_row(msg: str, name: str, start: int) -> str:
     """``as_row_sigmas`` names ``name[i]`` of the block; name the row of the whole array."""
     import re

@@ -248,6 +248,9 @@ def _ingredients(post: Any) -> _Data | str:
         if post.effective_samples != N or post.forgetting != 1.0:
             return "the rows carry forgetting weights (the law of Q is then not chi-square)"
         if post.heteroscedastic:
+            if not isinstance(post._rows, tuple):
+                return ("the per-row noise is a Dask array (the check needs the rows in "
+                        "memory; with a common Sigma it works on Dask input)")
             D, S, w = post._rows
             if not np.all(w == 1.0):
                 return "the rows carry weights"

@@ -85,6 +85,11 @@ _T_NODES = 4000
 def _moments(posterior):
     """Regressor second moments (m, m), mean noise covariance (m, m) and the row count."""
     if posterior._EIV_NOISE == "sigma":  # BGTLSPosterior (dispatch as in _eiv.eiv_terms)
+        if posterior.heteroscedastic and not isinstance(posterior._rows, tuple):
+            # per-row noise in a Dask array: the same sums, one pass over the chunks
+            t = np.append(posterior.map(), -1.0)
+            M, Suu, sv, sw = posterior._rows.weighted_moments(t)
+            return M / sv, Suu / sv, sw
         if posterior.heteroscedastic:
             D, S, w = posterior._rows
             t = np.append(posterior.map(), -1.0)

@@ -897,7 +897,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             res = _linalg.damped_newton(fun, np.asarray(x0, dtype=np.float64))
             if best is None or res.value > best.value:
                 best = res
-        if self._rows is not None:
+        if self._rows is not None and not _dask.is_dask_rows(self._rows):
+            # (Dask rows: the damped Newton alone, each step one pass over the chunks)
             # rows of very different noise (a near-exact row) make the Hessian too
             # ill-conditioned for Newton: polish as a sum of squares (see
             # _linalg.rows_least_squares), then let Newton confirm the point
