@@ -4,8 +4,9 @@
 (the local process, a local pool, or a ``dask.distributed`` cluster given by address or
 ``Client``), writes one result folder per record (``OUTPUT/<record stem>/summary.json``)
 and one fleet table (``OUTPUT/fleet.csv`` and ``OUTPUT/fleet.json``: record, status,
-MAP, sd and 95 % interval per parameter, notes, error). A record that cannot be read or
-identified is a row of the table with its error, never the end of the run. A re-run
+MAP, sd and 95 % interval per parameter, failed checks, notes, error). A record that
+cannot be read or identified is a row of the table with its error, never the end of the
+run. A re-run
 skips the records whose ``summary.json`` is complete (same schema version), so an
 interrupted fleet resumes where it stopped. Every file is written whole or not at all.
 
@@ -27,13 +28,11 @@ from .. import _atomic
 
 __all__ = ["SUMMARY_SCHEMA", "identify_many", "identify_record"]
 
-#: Version of the per-record ``summary.json`` written by :func:`identify_record`.
-SUMMARY_SCHEMA = 1
+#: Version of the per-record ``summary.json`` written by :func:`identify_record`
+#: (2: the record checks of :mod:`bingham_bayes.pmlsm.checks`, as the command line's).
+SUMMARY_SCHEMA = 2
 PARAMS = ("L_d", "L_q", "R", "Psi_PM")
 RECORD_SUFFIXES = (".csv", ".npz")
-# below this many samples the intervals were measured too narrow on simulated Tab. 7.1
-# records (python benchmarks/bench_pmlsm_short.py; the command line's note too)
-SHORT_RECORD = 3000
 #: How long to wait for a scheduler address to answer.
 CONNECT_TIMEOUT = "10s"
 
@@ -64,8 +63,9 @@ def _folders(files: list[Path], output: Path) -> list[Path]:
 def _complete(folder: Path) -> dict | None:
     """Return the summary of a finished record, or None (absent, partial or another schema).
 
-    Two layouts count: :func:`identify_record`'s (``schema_version``) and that of the
-    command line's ``pmlsm identify`` (top-level parameters and ``identification``).
+    Two layouts count, both of schema version :data:`SUMMARY_SCHEMA`:
+    :func:`identify_record`'s (``parameters``) and that of the command line's
+    ``pmlsm identify`` (top-level parameters).
     """
     try:
         s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
@@ -73,8 +73,8 @@ def _complete(folder: Path) -> dict | None:
         return None
     if not isinstance(s, dict):
         return None
-    if s.get("schema_version") != SUMMARY_SCHEMA and "identification" not in s:
-        return None  # neither this module's layout nor the command line's
+    if s.get("schema_version") != SUMMARY_SCHEMA:
+        return None  # another layout (or an older one): identified again
     p = _parameters(s)
     if not all(isinstance(p.get(k), dict) and "map" in p[k] for k in PARAMS):
         return None
@@ -103,7 +103,8 @@ def identify_record(path: str, folder: str, options: dict) -> dict:
     dict
         The summary written: ``schema_version``, ``record``, ``parameters`` (per
         parameter ``map``, ``sd``, ``interval95`` and the joint ones), ``joint_error``,
-        ``n_skipped``, ``samples`` and ``notes``.
+        ``n_skipped``, ``samples``, ``checks`` (every record check,
+        :mod:`bingham_bayes.pmlsm.checks`) and ``notes`` (the failed ones).
     """
     from . import io
     from .identify import identify
@@ -111,18 +112,7 @@ def identify_record(path: str, folder: str, options: dict) -> dict:
     p = Path(path)
     rec = io.read_npz(p) if p.suffix.lower() == ".npz" else io.read_csv(p)
     res = identify(rec, **options)
-    notes = []
-    if res.posterior.mean[0] <= 0 or res.posterior.mean[1] <= 0:
-        notes.append(
-            "the MAP has a non-positive inductance, which no motor has: the record is too "
-            "short or too weakly excited for its noise"
-        )
-    if len(rec) < SHORT_RECORD:
-        notes.append(
-            f"{len(rec)} samples are few: the intervals rest on large-sample theory and were "
-            f"measured too narrow on records of fewer than about {SHORT_RECORD} samples of "
-            "the Tab. 7.1 motor"
-        )
+    notes = list(res.notes)  # the failed record checks (identify raises on gross ones)
     if res.n_skipped:
         notes.append(f"{res.n_skipped} non-finite sample(s) skipped")
     summary = {
@@ -132,6 +122,7 @@ def identify_record(path: str, folder: str, options: dict) -> dict:
         "parameters": res.summary(),
         "joint_error": res.joint_error,
         "n_skipped": int(res.n_skipped),
+        "checks": [c.to_json() for c in res.checks],
         "notes": notes,
     }
     Path(folder).mkdir(parents=True, exist_ok=True)
@@ -155,6 +146,9 @@ def _row(path: Path, status: str, summary: dict | None, error: str | None) -> di
         lo, hi = p.get("interval95", [None, None])
         row.update({f"{k}_map": p.get("map"), f"{k}_sd": p.get("sd"),
                     f"{k}_lo95": lo, f"{k}_hi95": hi})  # fmt: skip
+    failed = [c["check"] for c in (summary or {}).get("checks", [])
+              if c.get("severity") in ("note", "error")]  # fmt: skip
+    row["checks"] = " ".join(failed)  # the failed record checks, by name
     row["notes"] = "; ".join((summary or {}).get("notes", []))
     row["error"] = error or ""
     return row
@@ -220,7 +214,8 @@ def identify_many(
     list of dict
         The fleet table, one row per record in the given order: ``record``, ``status``
         (``"identified"``, ``"complete"`` (skipped, already done) or ``"error"``), per
-        parameter ``<name>_map``, ``_sd``, ``_lo95``, ``_hi95``, ``notes``, ``error``.
+        parameter ``<name>_map``, ``_sd``, ``_lo95``, ``_hi95``, ``checks`` (the failed
+        record checks by name), ``notes``, ``error``.
 
     Raises
     ------

@@ -131,3 +131,17 @@ def test_cli_unreachable_scheduler(records, tmp_path, capsys, monkeypatch):
     assert code != 0 and "--scheduler" in err and "cannot reach" in err
     assert "Traceback" not in err
     assert not (tmp_path / "z").exists()
+
+
+def test_record_checks_reach_the_summary_and_the_table(records, tmp_path):
+    # each record's summary.json carries every record check (schema 2, as the command
+    # line's); the table names the failed ones
+    rows = fleet.identify_many(records, output=tmp_path / "out", progress=False, **OPTIONS)
+    s = json.loads((tmp_path / "out" / "motor1" / "summary.json").read_text())
+    assert s["schema_version"] == fleet.SUMMARY_SCHEMA == 2
+    names = {c["check"] for c in s["checks"]}
+    assert {"residual_eq1", "residual_eq2", "channel_noise"} <= names
+    failed = [c["check"] for c in s["checks"] if c["severity"] in ("note", "error")]
+    row = next(r for r in rows if r["record"].endswith("motor1.npz"))
+    assert row["checks"] == " ".join(failed)
+    assert "checks" in _tables(tmp_path / "out")[0].splitlines()[0].split(",")
