@@ -78,7 +78,9 @@ The checks
     A proper prior and the data's answer (the flat-prior online posterior) are
     compatible: :math:`(\mu_p - \hat\theta)^T (\Sigma_p + \Sigma_{data})^{-1} (\mu_p -
     \hat\theta)` against :math:`\chi^2_4`; a prior mean 1e6 / 1e3 times the data's on
-    the inductances / ``R`` and ``Psi_PM`` is named as a prior in uH, mOhm, mWb.
+    the inductances / ``R`` and ``Psi_PM`` is named as a prior in uH, mOhm, mWb. Always a
+    note, never a refusal: the prior is the user's choice, and the distance rests on the
+    data's normal approximation, too narrow on weak records.
 ``validation``
     The validation MSE (eq. 7.30) against the level the noise model predicts,
     :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`: from 1/2 to 3 times it (the MAP's own error
@@ -720,7 +722,10 @@ def _prior_distance(prior, data_post) -> Check:
                  "unit of one parameter), or too narrow")
     msg = (f"the prior and the data's answer are far apart (chi^2_4 = {stat:.4g}, p = "
            f"{p:.2g}; prior mean vs data MAP: " + ", ".join(parts) + f"); likely cause: {cause}")
-    return Check("prior_distance", _severity(p) if not units else "note", stat, exp, p, msg)
+    # a note, never a refusal: the prior is the user's choice, not the record's, and the
+    # distance rests on the data's normal approximation, too narrow on weak records (a
+    # clean 1,000-sample record at the eq. 7.25 noise gave p = 1.6e-8 with Tab. 7.1's prior)
+    return Check("prior_distance", "note", stat, exp, p, msg)
 
 
 def check_identification(result, sig: np.ndarray, *, prior=None, scale_estimated: bool = False,

@@ -311,3 +311,20 @@ def test_cli_simulate_defaults_seed_5_is_flagged_as_weakly_informed(tmp_path, ca
     assert main(["pmlsm", "identify", str(path), "--output", str(out), "--no-joint",
                  "--no-plots", "--no-progress"]) == 0  # fmt: skip
     assert "check large_sample (note)" in capsys.readouterr().out
+
+
+def test_prior_distance_on_a_weak_record_is_a_note_not_a_refusal(tmp_path, capsys):
+    # 1,000 samples at the full eq. 7.25 noise: the data's normal approximation is too
+    # narrow, so the distance to the thesis's prior is large (p = 1.6e-8): a note about the
+    # prior, never a refusal of this clean record
+    from bingham_bayes.cli import main
+
+    rec = tmp_path / "r.csv"
+    assert main(["pmlsm", "simulate", "--output", str(rec), "--samples", "1000",
+                 "--seed", "1"]) == 0  # fmt: skip
+    out = tmp_path / "o"
+    assert main(["pmlsm", "identify", str(rec), "--output", str(out), "--prior", "table-7.1",
+                 "--no-plots", "--no-progress"]) == 0  # fmt: skip
+    s = json.loads((out / "summary.json").read_text())
+    checks = {c["check"]: c for c in s["checks"]}
+    assert checks["prior_distance"]["severity"] == "note"
