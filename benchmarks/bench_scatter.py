@@ -138,7 +138,7 @@ def agreement(n: int, factor: float, seed: int) -> dict:
              "sd_ratio": float(ours[:, j].std() / sd_ref[j])}  # fmt: skip
         if name == "sigsqr":
             d["median_diff_over_sd"] = float(
-                (post.scatter().median() - np.median(ref[:, j])) / sd_ref[j])
+                (post.scatter().median - np.median(ref[:, j])) / sd_ref[j])
             d["upper95_diff_over_sd"] = float(
                 (post.scatter().upper_bound(0.95) - np.quantile(ref[:, j], 0.95)) / sd_ref[j])
         out[name] = d

@@ -341,14 +341,9 @@ class ScatterMarginal:
         out = tau * tau
         return out[()] if out.ndim == 0 else out
 
+    @functools.cached_property
     def median(self) -> float:
-        """Posterior median of ``sigsqr``.
-
-        Returns
-        -------
-        float
-            ``ppf(0.5)``.
-        """
+        """Posterior median of ``sigsqr``: ``ppf(0.5)`` of the stored grid (cached)."""
         return float(self.ppf(0.5))
 
     @property
@@ -436,7 +431,7 @@ class ScatterMarginal:
         return np.asarray(self.ppf(u), dtype=float).reshape(shape)
 
     def __repr__(self) -> str:
-        return f"ScatterMarginal(median={self.median():.4g}, upper95={self.upper_bound():.4g})"
+        return f"ScatterMarginal(median={self.median:.4g}, upper95={self.upper_bound():.4g})"
 
 
 class ScatterPosterior:

@@ -147,7 +147,7 @@ MEMBERS = {
         **COMMON_DIST,
         "cdf": M,
         "ppf": M,
-        "median": M,
+        "median": P,
         "mean": P,
         "upper_bound": M,
         "lower_bound": M,

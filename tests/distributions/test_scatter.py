@@ -134,7 +134,7 @@ def test_map_at_zero_scatter_is_the_bgtls_map_and_sample_matches_cdf():
         assert abs(p - 0.9) < 5 * np.sqrt(0.09 / 40_000)
     ub = post.scatter().upper_bound(0.95)
     assert post.scatter().interval(0.95, kind="upper") == (0.0, ub)
-    assert post.scatter().lower_bound(0.95) < post.scatter().median() < ub
+    assert post.scatter().lower_bound(0.95) < post.scatter().median < ub
 
 
 def test_log_kernel_is_normalised():
@@ -196,7 +196,7 @@ def test_proper_priors_shift_the_posterior_as_expected():
     hn = BGTLSPosterior.from_data(D, row_var=V, intercept=True, scatter=True,
                                   scatter_prior=("half-normal", 0.01))
     # the flat-sd prior puts more weight near 0 than the flat-variance one
-    assert sd.scatter().median() < flat.scatter().median()
+    assert sd.scatter().median < flat.scatter().median
     # a tight half-normal dominates: the likelihood tilts it by at most
     # exp(U(0) tau^2) over tau <= 3 scales, about 6 % here; quantile of the prior itself
     tilt = np.exp(hn._grid["U_nodes"][0] * (3 * 0.01) ** 2)
@@ -253,5 +253,5 @@ def test_agrees_with_a_nuts_latent_variable_model():
     sd = ref.std(axis=0)
     assert np.all(np.abs(ours.mean(axis=0) - ref.mean(axis=0)) < 0.2 * sd)
     assert np.all(np.abs(ours.std(axis=0) - sd) < 0.2 * sd)
-    assert abs(post.scatter().median() - np.median(ref[:, 2])) < 0.2 * sd[2]
+    assert abs(post.scatter().median - np.median(ref[:, 2])) < 0.2 * sd[2]
     assert abs(post.scatter().upper_bound(0.95) - np.quantile(ref[:, 2], 0.95)) < 0.3 * sd[2]
