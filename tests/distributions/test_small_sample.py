@@ -17,6 +17,7 @@ from scipy import integrate, optimize, special, stats
 from bingham_bayes import BGTLSPosterior, EIVUnavailableError, Normal
 from bingham_bayes.approx.eiv import eiv_covariance, eiv_normal
 from bingham_bayes.distributions import _small_sample
+from bingham_bayes.tls import NoSolutionError
 
 Z975 = stats.norm.ppf(0.975)
 
@@ -97,7 +98,7 @@ def test_default_covers_at_reliability_0_3_n_50(rows):
                 else BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True))
         try:
             lo, hi = post.interval(0.95)
-        except EIVUnavailableError:  # the GTLS estimate ran off (3 in 1000 here): a miss
+        except (EIVUnavailableError, NoSolutionError):  # no finite mode (3 in 1000): a miss
             hits.append(np.array([False, False]))
             continue
         hits.append((lo <= [1.5, 0.5]) & ([1.5, 0.5] <= hi))
