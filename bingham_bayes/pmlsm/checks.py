@@ -19,7 +19,9 @@ The checks
 ``excitation``
     The currents carry power beyond their noise: :math:`\sum_k i_k^2 / \sigma_i^2`
     against :math:`\chi^2_N` (pure noise: independent zero-mean samples). A record in
-    which neither current does (p above 1e-3 for both) is pure noise: an error.
+    which neither current shows any (p above :data:`P_PURE_NOISE` = 0.05 for both) is
+    taken for pure noise: an error; between 1e-3 and 0.05 the excitation is weak: a note
+    (a clean 3,000-sample record at the eq. 7.25 noise has p about 0.003).
 ``channel_noise``
     Per channel, the high-frequency level of the record against its modelled noise:
     second differences :math:`\Delta^2 x_k = x_{k+1} - 2x_k + x_{k-1}` have the noise
@@ -279,6 +281,10 @@ def check_signals(sig: np.ndarray, noise_cov: np.ndarray, *, T_s: float,
     return out
 
 
+#: Above this p-value for both currents the record is taken for pure noise (refused).
+P_PURE_NOISE = 0.05
+
+
 def _excitation(x: np.ndarray, S: np.ndarray) -> Check:
     n = x.shape[0]
     exp = "at least one current with power beyond its noise (p < 1e-3 against pure noise)"
@@ -297,6 +303,12 @@ def _excitation(x: np.ndarray, S: np.ndarray) -> Check:
            "against noise alone), so the motor was not excited and the record says nothing "
            "about its parameters; likely cause: no input voltage was applied, the wrong "
            "columns were recorded, or the noise covariance is far too large")  # fmt: skip
+    if p < P_PURE_NOISE:  # some power beyond the noise, not much: weak, not absent
+        msg = (f"the excitation is weak: the mean squares of i_d and i_q are "
+               f"{ratios[0]:.3g} and {ratios[1]:.3g} times their noise variances (p = {p:.3g} "
+               "against noise alone), so the record tells little about the parameters; a "
+               "longer or more strongly excited record helps")  # fmt: skip
+        return Check("excitation", "note", max(ratios), exp, p, msg)
     return Check("excitation", "error", max(ratios), exp, p, msg)
 
 

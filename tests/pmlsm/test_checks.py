@@ -328,3 +328,16 @@ def test_prior_distance_on_a_weak_record_is_a_note_not_a_refusal(tmp_path, capsy
     s = json.loads((out / "summary.json").read_text())
     checks = {c["check"]: c for c in s["checks"]}
     assert checks["prior_distance"]["severity"] == "note"
+
+
+@pytest.mark.parametrize(("ratio", "severity"), [(1.0, "error"), (1.05, "note"), (1.2, "ok")])
+def test_excitation_pure_noise_weak_and_excited(ratio, severity):
+    # sum i^2 / sigma^2 = N ratio exactly against chi^2_N (N = 3000): p about 0.49, 0.028,
+    # 1e-26: pure noise is refused, weak excitation a note, a clear one passes
+    from bingham_bayes.pmlsm import checks
+
+    n = 3000
+    S = np.diag([2.0, 3.0, 1.0, 1.0, 1.0])
+    x = np.tile(np.sqrt(ratio * np.diag(S)), (n, 1))
+    c = checks._excitation(x, S)
+    assert c.name == "excitation" and c.severity == severity
