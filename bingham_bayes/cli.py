@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     >>> args = build_parser().parse_args(
     ...     ["pmlsm", "identify", "run.csv", "--output", "out", "--prior", "table-7.1"])
     >>> args.command, args.pmlsm_command, args.data, args.prior, args.validation_split
-    ('pmlsm', 'identify', 'run.csv', 'table-7.1', 0.3)
+    ('pmlsm', 'identify', ['run.csv'], 'table-7.1', 0.3)
     """
     raw = argparse.RawDescriptionHelpFormatter
     parser = _common.Parser(prog=_common.PROG, description=_DESCRIPTION, formatter_class=raw)
