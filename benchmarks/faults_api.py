@@ -886,7 +886,7 @@ _register_hardening_library()
 # silent wrong answers of the posteriors, plain words for natural mistakes in from_data.
 def _register_hardening_numerics_posteriors() -> None:
     from bingham_bayes import gtls
-    from bingham_bayes.approx.eiv import eiv_normal
+    from bingham_bayes.approx.eiv import eiv_covariance
 
     def one_apart(d, kappa):
         with mp.workdps(40):
@@ -918,16 +918,18 @@ def _register_hardening_numerics_posteriors() -> None:
 
     def units(a, c):
         x, z, y, N = units_data()
-        base = eiv_normal(BGTLSPosterior.from_data(np.c_[x, z, np.ones(N), y], S4))
+        base = BGTLSPosterior.from_data(np.c_[x, z, np.ones(N), y], S4)
         D = np.c_[x, a * z + c, np.ones(N), y]
         post = BGTLSPosterior.from_data(D, S4)
         T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0 / a, 0.0], [0.0, -c / a, 1.0]])
-        mu, cov = T @ base.mean, T @ base.cov @ T.T
+        # the first-order EIV covariance transforms with T (the default interval's
+        # small-sample correction is per coordinate: tests/distributions/test_bgtls_units.py)
+        mu, cov = T @ base.map(), T @ eiv_covariance(base) @ T.T
         sd = np.sqrt(np.diag(cov))
-        got = eiv_normal(post)  # the default interval's normal
+
         e_map = float(np.max(np.abs(post.map() - mu) / sd))
         e_gtls = float(np.max(np.abs(post.map() - gtls(D, S4)) / sd))
-        e_cov = float(np.max(np.abs(got.cov - cov) / np.outer(sd, sd)))
+        e_cov = float(np.max(np.abs(eiv_covariance(post) - cov) / np.outer(sd, sd)))
         kappa = float(np.max(np.abs(D[:, 1])) / np.std(D[:, 1]))
         tol = 2e-13 + 30 * np.finfo(float).eps * kappa
         lo, hi = post.interval()
