@@ -228,6 +228,7 @@ class _Data:
     D: np.ndarray | None = None  # rows (rows)
     S: np.ndarray | None = None  # (N, n, n) (rows)
     family: Any = None  # the posterior's class (rows: its damped Newton refits)
+    lazy: Any = None  # per-row noise in a Dask array (kind "dask"): the posterior's rows
 
 
 def _family(post: Any) -> str | None:
@@ -248,9 +249,10 @@ def _ingredients(post: Any) -> _Data | str:
         if post.effective_samples != N or post.forgetting != 1.0:
             return "the rows carry forgetting weights (the law of Q is then not chi-square)"
         if post.heteroscedastic:
-            if not isinstance(post._rows, tuple):
-                return ("the per-row noise is a Dask array (the check needs the rows in "
-                        "memory; with a common Sigma it works on Dask input)")
+            if not isinstance(post._rows, tuple):  # Dask rows: one pass per evaluation
+                if post._rows.lam != 1.0:
+                    return "the rows carry weights"
+                return _Data("dask", m, post.n_samples, family=type(post), lazy=post._rows)
             D, S, w = post._rows
             if not np.all(w == 1.0):
                 return "the rows carry weights"
@@ -272,6 +274,8 @@ def _ingredients(post: Any) -> _Data | str:
 
 
 def _noisy_regressors(d: _Data) -> bool:
+    if d.kind == "dask":
+        return bool(d.lazy.noisy)
     S = d.Sigma if d.kind == "gram" else d.S
     return bool(np.any(S[..., :-1, :-1]))
 
@@ -338,6 +342,20 @@ def _qmin_rows(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray | None =
     return q, th
 
 
+def _qmin_dask(d: _Data) -> tuple[float, np.ndarray]:
+    """Minimum of Q for per-row noise in a Dask array: a flat-prior twin on the same rows."""
+    rows = d.lazy
+    k = rows.n
+    twin = d.family._from_rows(np.empty((0, k)), np.empty((0, k, k)), np.empty(0), prior=None,
+                               n=rows.N, neff=rows.neff, forgetting=1.0)  # fmt: skip
+    twin._rows = rows
+    twin._noise_checked = True  # (the twin's own map() must not check again)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        th = twin.map()
+    return -2.0 * float(rows.kernel(th, 0)[0]), th
+
+
 def residual_statistic(post: Any, theta: np.ndarray | None = None) -> np.ndarray | float:
     r"""Return the standardised residual sum :math:`Q(\theta) = \sum_i r_i^2/(t^T\Sigma_i t)`.
 
@@ -365,6 +383,8 @@ def residual_statistic(post: Any, theta: np.ndarray | None = None) -> np.ndarray
         num = np.einsum("...i,ij,...j->...", t, d.M, t)
         den = np.einsum("...i,ij,...j->...", t, d.Sigma, t)
         q = num / den
+    elif d.kind == "dask":
+        q = -2.0 * np.asarray(d.lazy.kernel(th, 0)[0])
     else:
         q = -2.0 * np.asarray(_linalg_rows_value(th, d.D, d.S))
     return q[()] if np.ndim(q) == 0 else q
@@ -380,6 +400,8 @@ def _minimum(d: _Data) -> tuple[float, np.ndarray]:
     if d.kind == "gram":
         q, t = _qmin_gram(d.M, d.Sigma)
         q, th = float(q), t[:-1]
+    elif d.kind == "dask":  # the flat-prior MAP over the chunks (each Newton step a pass)
+        q, th = _qmin_dask(d)
     else:
         q, th = _qmin_rows(d.family, d.D, d.S)
     if not (math.isfinite(q) and np.all(np.isfinite(th))):
@@ -550,6 +572,11 @@ def fit_check(
     q, theta = _minimum(d)
     if null == "auto":
         null = "bootstrap" if (_noisy_regressors(d) and dof < BOOTSTRAP_BELOW) else "chi2"
+    if null == "bootstrap" and d.kind == "dask":
+        raise ValueError(
+            "the bootstrap null needs the rows in memory; with per-row noise in a Dask array "
+            "use null='chi2' (right where N - m >= 100 or the regressors are noise-free)"
+        )
     if null == "chi2":
         lo, hi = float(stats.chi2.cdf(q, dof)), float(stats.chi2.sf(q, dof))
         mu, nu, B = float(dof), float(dof), 0

@@ -257,3 +257,19 @@ def test_local_cluster_of_processes(rows):
         ]
         for ref, lazy in zip(refs, lazies, strict=True):
             _same(ref, lazy)
+
+
+def test_fit_check_of_per_row_dask_noise_equals_numpy(rows, scheduler, monkeypatch):
+    # the chi-square fit check over the chunks: the numpy path's statistic and p-value
+    _, rv, D = rows
+    ref = BGTLSPosterior.from_data(D, row_var=rv, intercept=True).fit_check(null="chi2")
+    _no_materialise(monkeypatch)
+    lazy = BGTLSPosterior.from_data(
+        da.from_array(D, chunks=800), row_var=da.from_array(rv, chunks=1100), intercept=True
+    )
+    got = lazy.fit_check(null="chi2")
+    _close(ref.statistic, got.statistic)
+    _close(ref.pvalue, got.pvalue)
+    assert got.dof == ref.dof and got.null == "chi2"
+    with pytest.raises(ValueError, match="bootstrap null needs the rows in memory"):
+        lazy.fit_check(null="bootstrap")
