@@ -108,7 +108,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy import special  # not scipy.stats, whose import costs the command line 0.3 s
 
 from .model import CHANNELS
 from .synthesis import THETA_NAMES, _entries
@@ -247,7 +247,7 @@ def _two_sided_scaled_chi2(x: float, mean: float, var: float) -> float:
         return float("nan")
     g = var / (2.0 * mean)
     nu = 2.0 * mean * mean / var
-    lo, hi = stats.chi2.cdf(x / g, nu), stats.chi2.sf(x / g, nu)
+    lo, hi = special.chdtr(nu, x / g), special.chdtrc(nu, x / g)
     return float(min(1.0, 2.0 * min(lo, hi)))
 
 
@@ -293,7 +293,7 @@ def _excitation(x: np.ndarray, S: np.ndarray) -> Check:
         if S[j, j] <= 0:
             return _ok("excitation", None, exp, None, "current noise variance is zero")
         q = float(np.sum(x[:, j] ** 2) / S[j, j])
-        ps.append(float(stats.chi2.sf(q, n)))
+        ps.append(float(special.chdtrc(n, q)))
         ratios.append(q / n)
     p = min(ps)
     if p < P_NOTE:
@@ -589,7 +589,7 @@ def _scale_interval(st: dict, level: float) -> tuple[float, float]:
     if not (nu > 0):
         return float("nan"), float("nan")
     a = 0.5 * (1.0 - level)
-    return float(stats.chi2.ppf(a, nu) / nu), float(stats.chi2.ppf(1 - a, nu) / nu)
+    return float(special.chdtri(nu, 1.0 - a) / nu), float(special.chdtri(nu, a) / nu)
 
 
 def _equations_agree(la) -> Check:
@@ -613,7 +613,7 @@ def _equations_agree(la) -> Check:
         return Check("equations_agree", "skipped", None, exp, None, "singular covariance")
     if not math.isfinite(stat) or stat < 0:
         return Check("equations_agree", "skipped", None, exp, None, "covariance not definite")
-    p = float(stats.chi2.sf(stat, 3))
+    p = float(special.chdtrc(3, stat))
     sev = _severity(p)
     if sev == "ok":
         return _ok("equations_agree", stat, exp, p)
@@ -637,10 +637,10 @@ def _physical_range(post) -> Check:
     mean, sd = post.mean, post.std
     z = mean / sd
     worst = float(np.min(z))
-    p = float(stats.norm.cdf(-worst)) if worst < 0 else 1.0  # one-sided: data say negative
+    p = float(special.ndtr(-worst)) if worst < 0 else 1.0  # one-sided: data say negative
     neg = [f"{n} = {v:.4g} ({-zz:.3g} sd below 0)" for n, v, zz in
            zip(THETA_NAMES, mean, z, strict=True) if not v > 0]  # fmt: skip
-    if worst >= -stats.norm.isf(P_NOTE):
+    if worst >= special.ndtri(P_NOTE):
         msg = "" if not neg else (f"the MAP has {', '.join(neg)}, within its noise of the "
                                   "physical range (see large_sample)")  # fmt: skip
         return _ok("physical_range", worst, exp, p, msg)
@@ -716,7 +716,7 @@ def _prior_distance(prior, data_post) -> Check:
         stat = float(d @ np.linalg.solve(C, d))
     except np.linalg.LinAlgError:
         return Check("prior_distance", "skipped", None, exp, None, "singular covariance")
-    p = float(stats.chi2.sf(stat, 4))
+    p = float(special.chdtrc(4, stat))
     ratio = prior.mean / np.where(data_post.mean != 0, data_post.mean, np.nan)
     units = (np.all(np.abs(np.log10(np.abs(ratio[:2]))) - 6 < 0.5)
              and np.all(np.abs(np.log10(np.abs(ratio[2:])) - 3) < 0.5))  # fmt: skip

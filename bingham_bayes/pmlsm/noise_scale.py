@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special  # not scipy.stats, whose import costs the command line 0.3 s
 
 from . import sandwich as sw
 
@@ -63,7 +63,7 @@ def scale_interval(st: dict, confidence: float = 0.95) -> tuple[float, float]:
     if not (math.isfinite(c) and nu > 0):
         return float("nan"), float("nan")
     a = 0.5 * (1.0 - confidence)
-    return (float(c * nu / stats.chi2.ppf(1.0 - a, nu)), float(c * nu / stats.chi2.ppf(a, nu)))
+    return (float(c * nu / special.chdtri(nu, a)), float(c * nu / special.chdtri(nu, 1.0 - a)))
 
 
 def rescaled_lag_aware(est, scale_1: float, scale_2: float) -> sw.LagAware:

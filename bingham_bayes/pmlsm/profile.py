@@ -62,7 +62,7 @@ import math
 
 import numpy as np
 import scipy.linalg as sla
-from scipy import stats
+from scipy import special  # not scipy.stats, whose import costs the command line 0.3 s
 from scipy.optimize import brentq
 
 __all__ = ["profile_intervals"]
@@ -142,7 +142,7 @@ def profile_intervals(result, confidence: float = 0.95, *, lag_aware=None):
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"`confidence` must be in (0, 1); got {confidence!r}")
     post = result.posterior
-    z = stats.norm.ppf(0.5 + 0.5 * confidence)
+    z = special.ndtri(0.5 + 0.5 * confidence)
     lo = np.maximum(post.mean - z * post.std, 0.0)
     hi = np.maximum(post.mean + z * post.std, 0.0)
     est = result.estimator
@@ -162,9 +162,9 @@ def profile_intervals(result, confidence: float = 0.95, *, lag_aware=None):
             continue
         C = Hi @ J @ Hi.T
         eqs.append((R, S, th, Hi, C))
-    zs = float(stats.norm.ppf(0.995))
+    zs = float(special.ndtri(0.995))
     crit = zs * zs
-    z = float(stats.norm.ppf(0.5 + 0.5 * confidence))
+    z = float(special.ndtri(0.5 + 0.5 * confidence))
     for a in range(4):
         cands = []
         for j, e in enumerate(eqs):
