@@ -31,6 +31,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -42,7 +43,6 @@ from bingham_bayes import BGTLSPosterior
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "bench_scatter.json"
 README = HERE / "README.md"
-BEGIN, END = "<!-- bench_scatter:begin -->", "<!-- bench_scatter:end -->"
 THETA = np.array([1.5, 0.5])
 SD_RANGE = (0.3, 0.7)
 SY_RMS = float(np.sqrt((SD_RANGE[0] ** 2 + SD_RANGE[0] * SD_RANGE[1] + SD_RANGE[1] ** 2) / 3))
@@ -177,16 +177,19 @@ def markdown(data: dict) -> str:
     return "\n".join(lines)
 
 
-def write_readme(data: dict) -> None:
-    text = README.read_text()
-    block = f"{BEGIN}\n{markdown(data)}\n{END}"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + block + rest.split(END, 1)[1]
-    else:
-        text = (text.rstrip("\n") + "\n\n## bench_scatter: intrinsic scatter, coverage and "
-                "agreement with NUTS\n\n" + block + "\n")  # fmt: skip
-    README.write_text(text)
+def write_readme() -> None:
+    """Rewrite this benchmark's block of benchmarks/README.md from its JSON.
+
+    The block is registered in ``scripts/tables.py``, which renders it with
+    :func:`markdown` (and ``tests/test_generated_tables.py`` checks it).
+    """
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_tables", HERE.parent / "scripts" / "tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tables  # (its dataclasses look their module up)
+    spec.loader.exec_module(tables)
+    tables.write(only=("bench_scatter",))
 
 
 def main() -> None:
@@ -196,7 +199,7 @@ def main() -> None:
     ap.add_argument("--readme", action="store_true", help="only rewrite the README table")
     args = ap.parse_args()
     if args.readme:
-        write_readme(json.loads(OUT.read_text()))
+        write_readme()
         print(f"updated {README}")
         return
     load0, t0 = os.getloadavg(), time.perf_counter()

@@ -23,6 +23,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -35,7 +36,6 @@ from bingham_bayes.approx.eiv import eiv_covariance
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "bench_small_sample.json"
 README = HERE / "README.md"
-BEGIN, END = "<!-- bench_small_sample:begin -->", "<!-- bench_small_sample:end -->"
 THETA = np.array([1.5, 0.5])
 Z = 1.959963984540054
 CELLS = [  # (reliability, N, noise, data sets)
@@ -105,16 +105,19 @@ def markdown(data: dict) -> str:
     return "\n".join(lines)
 
 
-def write_readme(data: dict) -> None:
-    text = README.read_text()
-    block = f"{BEGIN}\n{markdown(data)}\n{END}"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + block + rest.split(END, 1)[1]
-    else:
-        text = (text.rstrip("\n") + "\n\n## bench_small_sample: the small-sample corrected "
-                "default interval\n\n" + block + "\n")  # fmt: skip
-    README.write_text(text)
+def write_readme() -> None:
+    """Rewrite this benchmark's block of benchmarks/README.md from its JSON.
+
+    The block is registered in ``scripts/tables.py``, which renders it with
+    :func:`markdown` (and ``tests/test_generated_tables.py`` checks it).
+    """
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_tables", HERE.parent / "scripts" / "tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tables  # (its dataclasses look their module up)
+    spec.loader.exec_module(tables)
+    tables.write(only=("bench_small_sample",))
 
 
 def main() -> None:
@@ -123,7 +126,7 @@ def main() -> None:
     ap.add_argument("--readme", action="store_true", help="only rewrite the README table")
     args = ap.parse_args()
     if args.readme:
-        write_readme(json.loads(OUT.read_text()))
+        write_readme()
         print(f"updated {README}")
         return
     load0, t0 = os.getloadavg(), time.perf_counter()

@@ -214,10 +214,12 @@ def is_stale(block: Block, text: str) -> bool:
     return text[a:b] != block.text()
 
 
-def write() -> list[str]:
-    """Rewrite every registered block; return the names of those that changed."""
+def write(only: tuple[str, ...] | None = None) -> list[str]:
+    """Rewrite every registered block (or those named in ``only``); return those changed."""
     changed = []
     for block in BLOCKS:
+        if only is not None and block.name not in only:
+            continue
         path = ROOT / block.markdown
         text = path.read_text()
         a, b = _span(text, block)
