@@ -76,6 +76,48 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+def meta(command: str | None = None) -> dict:
+    """Where and when a result was measured: commit, date, machine, load, command.
+
+    ``commit`` is ``git rev-parse --short HEAD`` with ``-dirty`` when tracked files differ
+    from it (``None`` outside a checkout); the stamp of the generated README blocks.
+    """
+    import datetime
+    import platform
+    import subprocess
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(HERE), *args], capture_output=True,
+                                 text=True, timeout=10)  # fmt: skip
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = git("rev-parse", "--short", "HEAD")
+    if commit and git("status", "--porcelain", "--untracked-files=no"):
+        commit += "-dirty"
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load = "load average {:.2f}, {:.2f}, {:.2f} (at the start)".format(*os.getloadavg())
+    except OSError:
+        load = "load not recorded"
+    return {
+        "commit": commit,
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "machine": f"{cpu}, {os.cpu_count()} cores",
+        "uptime": load,
+        "command": command or "python -m papers.thesis " + " ".join(sys.argv[1:]),
+    }
+
+
 def write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
 
@@ -269,8 +311,12 @@ def run_figures(
     jobs: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
+    command: str | None = None,
 ) -> dict[str, dict]:
-    """Run the figures named by ``spec`` into ``output``; return their JSON dicts."""
+    """Run the figures named by ``spec`` into ``output``; return their JSON dicts.
+
+    Each JSON gets a ``meta`` stamp (:func:`meta`) naming ``command``.
+    """
     import traceback
 
     import matplotlib
@@ -290,6 +336,7 @@ def run_figures(
     with Mapper(jobs, scheduler, progress) as mapper:
         for fig_id in ids:
             t0 = time.perf_counter()
+            stamp = meta(command)
             print(f"[papers.thesis] Fig. {fig_id} ({mapper.backend}, quick={quick})", flush=True)
             try:
                 data = dict(figures[fig_id](output, quick=quick, map_fn=mapper))
@@ -302,6 +349,7 @@ def run_figures(
             data.setdefault("figure", fig_id)
             data["quick"] = quick
             data["wall_s"] = round(time.perf_counter() - t0, 3)
+            data["meta"] = stamp
             write_json(output / f"{stem(fig_id)}.json", data)
             results[fig_id] = data
             print(f"[papers.thesis] Fig. {fig_id} done in {data['wall_s']:.1f} s", flush=True)
@@ -426,6 +474,11 @@ def main(argv: list[str] | None = None) -> int:
             jobs=args.jobs,
             scheduler=args.scheduler,
             progress=not args.no_progress,
+            command=" ".join(
+                ["python -m papers.thesis", args.fig, "--output OUT"]
+                + (["--quick"] if args.quick else [])
+                + ([f"--jobs {args.jobs}"] if args.jobs else [])
+            ),
         )
     except FigureError as exc:
         print(f"[papers.thesis] {exc}", file=sys.stderr)
