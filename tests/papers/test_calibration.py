@@ -32,17 +32,25 @@ def out(tmp_path_factory) -> Path:
 
 
 def rows(out: Path) -> list[dict]:
-    return json.loads((out / f"{_runner.stem('calibration')}.json").read_text())["rows"]
+    return record(out)["rows"]
+
+
+def record(out: Path, fig: str = calibration.FIG) -> dict:
+    return json.loads((out / f"{_runner.stem(fig)}.json").read_text())
 
 
 def test_outputs(out):
-    data = json.loads((out / f"{_runner.stem('calibration')}.json").read_text())
+    data = record(out)
     assert data["quick"] is True
     for name in data["png"]:
         assert (out / name).stat().st_size > 10_000
     md = (out / "calibration.md").read_text()
     assert "B-GTLS, fixed truth" in md and "KL to the structural reference" in md
-    assert "Unknown noise scale" in md and data["noise_scale"]
+    noise = record(out, calibration.FIG_NOISE)
+    assert "Unknown noise scale" in (out / "calibration_noise.md").read_text()
+    assert noise["noise_scale"] and noise["scatter"]
+    block = calibration.readme_block(data, noise)
+    assert "B-GTLS, fixed truth" in block and "Unknown noise scale" in block
     assert data["comparison"]
     cells = {(r["setting"], r["form"], r["reliability"], r["n"], r["method"]) for r in data["rows"]}
     q = calibration.QUICK
@@ -77,8 +85,8 @@ def test_eiv_covers_at_high_reliability_and_is_closer_to_the_reference(out):
 
 
 def test_scatter_and_small_sample_rows(out):
-    data = json.loads((out / f"{_runner.stem('calibration')}.json").read_text())
-    md = (out / "calibration.md").read_text()
+    data = record(out, calibration.FIG_NOISE)
+    md = (out / "calibration_noise.md").read_text()
     assert "Small-sample default interval" in md and "Intrinsic scatter" in md
     parts = {(r["part"], r["method"], r["parameter"]) for r in data["scatter"]}
     assert ("small-sample", "default", "slope") in parts
