@@ -336,9 +336,10 @@ def run_figures(
     results: dict[str, dict] = {}
     failed: dict[str, str] = {}
     with Mapper(jobs, scheduler, progress) as mapper:
+        start = meta(command)  # the code that runs is the code at the start
         for fig_id in ids:
             t0 = time.perf_counter()
-            stamp = meta(command)
+            stamp = {**meta(command), "commit": start["commit"]}
             print(f"[papers.thesis] Fig. {fig_id} ({mapper.backend}, quick={quick})", flush=True)
             try:
                 data = dict(figures[fig_id](output, quick=quick, map_fn=mapper))
