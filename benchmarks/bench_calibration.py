@@ -56,8 +56,6 @@ REPS, REPS_QUICK = 400, 60
 SEED = 20_261_101
 Z95 = 1.959963984540054
 OUT = HERE / "results" / "bench_calibration.json"
-README = HERE / "README.md"
-BEGIN, END = "<!-- calibration:start -->", "<!-- calibration:end -->"
 
 
 def noise_sd(reliability: float) -> float:
@@ -157,6 +155,12 @@ def acceptance(cells: list[dict]) -> dict:
     }
 
 
+def _commit() -> str | None:
+    from benchmarks._stamp import commit  # (the repository root is on the path)
+
+    return commit()
+
+
 def table(d: dict) -> str:
     """Markdown table of a result JSON."""
     lines = [
@@ -203,15 +207,11 @@ def summary_row(d: dict) -> tuple[str, ...]:
 
 
 def write_readme(d: dict) -> None:
-    text = README.read_text()
-    block = f"{BEGIN}\n{table(d)}{END}"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        text = head + block + tail
-    else:
-        raise SystemExit(f"{README} has no {BEGIN} block")
-    README.write_text(text)
+    """Rewrite this benchmark's block of benchmarks/README.md from its JSON."""
+    del d  # the registry in scripts/tables.py renders the committed JSON
+    from benchmarks._stamp import write_block
+
+    write_block("calibration")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -231,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     cells = [run_cell(r, n, reps, SEED, peer=not args.no_peer) for r, n in CELLS]
     d = {
         "meta": {
+            "commit": _commit(),
             "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
             "python": platform.python_version(),

@@ -76,8 +76,6 @@ from bingham_bayes import (  # noqa: E402
 from bingham_bayes.approx.sbc import EIVModel  # noqa: E402
 
 OUT = HERE / "results" / "bench_interval_coverage.json"
-README = HERE / "README.md"
-BEGIN, END = "<!-- interval_coverage:start -->", "<!-- interval_coverage:end -->"
 SEED = 12345
 Z95 = 1.959963984540054
 CONFIDENCE = 0.95
@@ -321,6 +319,12 @@ def _f(v, d=3):
     return ", ".join(f"{x:.{d}f}" for x in v)
 
 
+def _commit() -> str | None:
+    from benchmarks._stamp import commit  # (the repository root is on the path)
+
+    return commit()
+
+
 def table(d: dict) -> str:
     """Markdown table of a result JSON."""
     lines = [
@@ -389,13 +393,11 @@ def summary_row(d: dict) -> tuple[str, ...]:
 
 
 def write_readme(d: dict) -> None:
-    text = README.read_text()
-    block = f"{BEGIN}\n{table(d)}{END}"
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{README} has no {BEGIN} block")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    README.write_text(head + block + tail)
+    """Rewrite this benchmark's block of benchmarks/README.md from its JSON."""
+    del d  # the registry in scripts/tables.py renders the committed JSON
+    from benchmarks._stamp import write_block
+
+    write_block("interval_coverage")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -417,6 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     d = {
         "benchmark": "bench_interval_coverage",
         "meta": {
+            "commit": _commit(),
             "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
             "python": platform.python_version(),

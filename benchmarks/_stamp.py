@@ -1,0 +1,42 @@
+"""Stamp and README block of a benchmark: the commit it measured, the registered writer."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def commit() -> str | None:
+    """Return the short commit of the checkout, with ``-dirty`` when tracked files differ."""
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True,
+                                 text=True, timeout=10)  # fmt: skip
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    sha = git("rev-parse", "--short", "HEAD")
+    if sha and git("status", "--porcelain", "--untracked-files=no"):
+        sha += "-dirty"
+    return sha
+
+
+def write_block(name: str) -> list[str]:
+    """Rewrite the README block ``name`` from its JSON through ``scripts/tables.py``.
+
+    The registry there renders every generated block (with the stamp of the commit that
+    measured it) and ``tests/test_generated_tables.py`` checks them; a benchmark's
+    ``--write-readme`` only calls it. Returns the blocks that changed.
+    """
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("_readme_tables", ROOT / "scripts" / "tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tables  # (its dataclasses look their module up)
+    spec.loader.exec_module(tables)
+    return tables.write(only=(name,))
