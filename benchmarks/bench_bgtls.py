@@ -271,6 +271,7 @@ def main(argv=None):
         ms, mN, hN, repeat = [2, 5, 10, 20, 50], 10**5, [100, 1000, 10000], 3
     res = {
         "meta": {
+            "commit": _commit(),
             "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "python": platform.python_version(),
             "numpy": np.__version__,
@@ -308,3 +309,9 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()

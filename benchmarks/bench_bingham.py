@@ -1003,6 +1003,7 @@ def machine_meta(args) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
     nproc = subprocess.run(["nproc"], capture_output=True, text=True, env=env).stdout.strip()
     return {
+        "commit": _commit(),
         "date_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "nproc": int(nproc) if nproc.isdigit() else os.cpu_count(),
         "affinity_cpus": len(os.sched_getaffinity(0)),
@@ -1095,3 +1096,9 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()

@@ -177,6 +177,7 @@ def main(argv=None) -> int:
     structural = [bench_structural(m, N, draws=draws, repeats=repeats) for m in (1, 2)]
     out = {
         "benchmark": "bench_compare",
+        "commit": _commit(),
         "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "loadavg": os.getloadavg(),
         "command": ".venv/bin/python benchmarks/bench_compare.py"
@@ -214,3 +215,9 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()

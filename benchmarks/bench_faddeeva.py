@@ -156,6 +156,7 @@ def run(n_points: int, repeats: int, seed: int) -> dict:
 
     return {
         "benchmark": "bench_faddeeva",
+        "commit": _commit(),
         "date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {
             "platform": platform.platform(),
@@ -237,3 +238,9 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()

@@ -320,7 +320,7 @@ def _f(v, d=3):
 
 
 def _commit() -> str | None:
-    from benchmarks._stamp import commit  # (the repository root is on the path)
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
 
     return commit()
 
@@ -395,7 +395,7 @@ def summary_row(d: dict) -> tuple[str, ...]:
 def write_readme(d: dict) -> None:
     """Rewrite this benchmark's block of benchmarks/README.md from its JSON."""
     del d  # the registry in scripts/tables.py renders the committed JSON
-    from benchmarks._stamp import write_block
+    from _stamp import write_block  # benchmarks/_stamp.py
 
     write_block("interval_coverage")
 

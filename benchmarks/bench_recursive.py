@@ -244,6 +244,7 @@ def main(argv=None):
     load0 = os.getloadavg()
     res = {
         "benchmark": "bench_recursive",
+        "commit": _commit(),
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "command": "python benchmarks/bench_recursive.py" + (" --quick" if args.quick else ""),
         "python": platform.python_version(),
@@ -266,3 +267,9 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()

@@ -73,7 +73,10 @@ def main() -> None:
         for r in rows:
             if r["m"] == m:
                 r["time_ratio_to_" + methods[0]] = r["seconds"] / base
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
     meta = dict(
+        commit=commit(),
         date=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         machine=platform.processor() or platform.machine(),
         python=platform.python_version(),

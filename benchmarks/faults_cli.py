@@ -959,6 +959,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "benchmark": "faults_cli",
         "command": shlex.join(["python", "benchmarks/faults_cli.py", *sys.argv[1:]]),
+        "commit": _commit(),
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "cpus": os.cpu_count(), "loadavg": os.getloadavg()},
@@ -984,3 +985,9 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def _commit() -> str | None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    return commit()
