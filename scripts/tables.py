@@ -166,16 +166,26 @@ def _thesis_json(name: str) -> dict:
 
 def _thesis_table(d: dict) -> str:
     """Render the reproduced-vs-published table from every figure JSON of the results."""
-    del d  # one JSON per figure; each figure's stamp is listed under the table
+    del d  # one JSON per figure; the stamps of the runs are listed under the table
     files = sorted((p for p in (ROOT / THESIS_RESULTS).glob("fig*.json")
                     if p.name not in _OWN_BLOCK), key=lambda p: _fig_key(p.stem))  # fmt: skip
-    lines, stamps = [], []
+    lines: list[str] = []
+    runs: dict[tuple, list[dict]] = {}
     for path in files:
         data = json.loads(path.read_text())
         rows = _thesis_rows(data).split("\n")
         lines += rows if not lines else rows[2:]
-        stamps.append(f"* Fig. {data.get('figure', path.stem)}: {stamp(data)}")
-    return "\n".join(lines) + "\n\nMeasured (one run per figure):\n\n" + "\n".join(stamps) + "\n"
+        meta = data.get("meta", {})
+        key = (_first(data, "commit"), meta.get("machine"), meta.get("command"))
+        runs.setdefault(key, []).append(data)
+    stamps = []
+    for (commit, machine, command), ds in runs.items():
+        figs = ", ".join(str(x.get("figure")) for x in ds)
+        dates = sorted(str(_first(x, "date")) for x in ds)
+        load = _first(ds[0], "uptime")
+        stamps.append(f"* Figs. {figs}: commit `{commit}`; {machine}; {dates[0]} to "
+                      f"{dates[-1]}; {load} of the first; `{command}`.")  # fmt: skip
+    return "\n".join(lines) + "\n\nMeasured:\n\n" + "\n".join(stamps) + "\n"
 
 
 def _fig_key(stem: str) -> tuple:
