@@ -71,7 +71,7 @@ import math
 import numpy as np
 from scipy import optimize, special, stats
 
-__all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof"]
+__all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof", "equivalent_dofs"]
 
 #: The two-sided level at which the variance inflation matches the Student-t quantile.
 SMALL_SAMPLE_LEVEL = 0.95
@@ -82,8 +82,17 @@ _NU_MAX = 1e9
 _T_NODES = 4000
 
 
-def _moments(posterior):
-    """Regressor second moments (m, m), mean noise covariance (m, m) and the row count."""
+def _moments(posterior, scale: float = 1.0):
+    r"""Regressor second moments (m, m), mean noise covariance (m, m) and the row count.
+
+    ``scale`` multiplies the noise covariance (the unknown-scale posterior's estimate
+    :math:`\hat c`; the fit's weights are normalised, so only the noise block changes).
+    """
+    M, Suu, n = _moments_unit(posterior)
+    return M, scale * Suu, n
+
+
+def _moments_unit(posterior):
     if posterior._EIV_NOISE == "sigma":  # BGTLSPosterior (dispatch as in _eiv.eiv_terms)
         if posterior.heteroscedastic and not isinstance(posterior._rows, tuple):
             # per-row noise in a Dask array: the same sums, one pass over the chunks
@@ -108,20 +117,22 @@ def _moments(posterior):
     return -2.0 * posterior.Omega[:-1, :-1] / n, np.eye(m), n
 
 
-def dof(posterior) -> float:
+def dof(posterior, *, scale: float = 1.0) -> float:
     r"""Degrees of freedom :math:`\nu_0` of the noisy-coefficient block (``inf``: none).
 
     Parameters
     ----------
     posterior : BGTLSPosterior or BTLSPosterior
         Without a Normal prior.
+    scale : float, optional
+        Factor on the posterior's noise covariance (default 1).
 
     Returns
     -------
     float
         :math:`\max(1, (N_{\rm eff} - m)\hat\kappa_+^2)` (module docstring).
     """
-    M, Suu, n = _moments(posterior)
+    M, Suu, n = _moments(posterior, scale)
     m = M.shape[0]
     noisy = np.flatnonzero(np.diag(Suu) > 0)
     exact = np.flatnonzero(np.diag(Suu) <= 0)
@@ -172,6 +183,28 @@ def _sum_quantile(a: float, b: float, nu0: float, p: float) -> float:
     return optimize.brentq(F, lo, hi, xtol=1e-12 * hi)
 
 
+def _factors(posterior, cov: np.ndarray, scale: float):
+    """Return (nu0, g, J): the dof, the per-coefficient sd factors and the noisy columns."""
+    nu0 = dof(posterior, scale=scale)
+    if not math.isfinite(nu0):
+        return nu0, np.ones(cov.shape[0]), None
+    _, Suu, _ = _moments(posterior, scale)
+    J = np.flatnonzero(np.diag(Suu) > 0)
+    VJ = cov[:, J]
+    b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
+    d = np.diag(cov)
+    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
+    tq = float(stats.t.ppf(p, nu0))
+    g = np.full(d.size, tq / _Z)
+    for j in np.setdiff1d(np.arange(d.size), J):
+        bj = float(np.clip(b[j], 0.0, d[j]))
+        if bj > 0:
+            g[j] = _sum_quantile(d[j] - bj, bj, nu0, p) / (_Z * math.sqrt(d[j]))
+        else:
+            g[j] = 1.0
+    return nu0, g, J
+
+
 def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
     r"""Return the small-sample corrected EIV covariance :math:`G V G` (module docstring).
 
@@ -187,22 +220,51 @@ def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
     numpy.ndarray, shape (m, m)
         ``cov`` itself where :math:`\nu_0` is infinite.
     """
-    nu0 = dof(posterior)
+    nu0, g, _ = _factors(posterior, cov, 1.0)
     if not math.isfinite(nu0):
         return cov
-    _, Suu, _ = _moments(posterior)
-    J = np.flatnonzero(np.diag(Suu) > 0)
-    VJ = cov[:, J]
-    b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
-    d = np.diag(cov)
-    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
-    tq = float(stats.t.ppf(p, nu0))
-    g = np.full(d.size, tq / _Z)
-    for j in np.setdiff1d(np.arange(d.size), J):
-        bj = float(np.clip(b[j], 0.0, d[j]))
-        if bj > 0:
-            g[j] = _sum_quantile(d[j] - bj, bj, nu0, p) / (_Z * math.sqrt(d[j]))
-        else:
-            g[j] = 1.0
     out = cov * g[:, None] * g[None, :]
     return 0.5 * (out + out.T)
+
+
+def _dof_of_factor(g: float) -> float:
+    """Return the t dof whose 97.5 % quantile is ``g`` times the normal one (inf: g <= 1)."""
+    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
+    if not g * _Z > float(stats.t.ppf(p, _NU_MAX)):
+        return math.inf
+    if g * _Z >= float(stats.t.ppf(p, 1.0)):
+        return 1.0
+
+    def f(lnu):
+        return float(stats.t.ppf(p, math.exp(lnu))) - g * _Z
+
+    return math.exp(optimize.brentq(f, 0.0, math.log(_NU_MAX), xtol=1e-10))
+
+
+def equivalent_dofs(posterior, cov: np.ndarray, *, scale: float = 1.0) -> np.ndarray:
+    r"""Per-coefficient Student-t dof :math:`\nu_j` of the known-scale correction.
+
+    :math:`\nu_0` (:func:`dof`) on the noisy coefficients; on an error-free one the
+    dof whose 97.5 % quantile ratio :math:`t_{\nu_j}/z` equals its factor
+    :math:`g_j` (the normal-plus-t quantile); ``inf`` where nothing is corrected.
+
+    Parameters
+    ----------
+    posterior : BGTLSPosterior or BTLSPosterior
+        Without a Normal prior.
+    cov : numpy.ndarray, shape (m, m)
+        The first-order EIV covariance at noise ``scale`` times the posterior's.
+    scale : float, optional
+        Factor on the posterior's noise covariance (default 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+    """
+    nu0, g, J = _factors(posterior, cov, scale)
+    out = np.full(cov.shape[0], math.inf)
+    if not math.isfinite(nu0):
+        return out
+    for j in range(out.size):
+        out[j] = nu0 if j in J else _dof_of_factor(float(g[j]))
+    return out

@@ -549,8 +549,14 @@ class UnknownScalePosterior(ExactQuadrature):
 
     def _interval_eiv(self, confidence, *, kind, size, rng):
         mean, cov = self._eiv_normal_scaled()
-        nu = 2.0 * self._scale_post.shape
-        z = float(stats.t.ppf(0.5 * (1.0 + confidence), nu))
+        nu = np.full(self._m, 2.0 * self._scale_post.shape)
+        if self._prior is None:
+            # small-sample denominator dof composed with the scale's (module docstring)
+            from . import _small_sample
+
+            nuj = _small_sample.equivalent_dofs(self._base, cov, scale=self._c_hat)
+            nu = 1.0 / (1.0 / nu + 1.0 / nuj)
+        z = stats.t.ppf(0.5 * (1.0 + confidence), nu)
         sd = np.sqrt(np.diag(cov))
         return mean - z * sd, mean + z * sd
 
