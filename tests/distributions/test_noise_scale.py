@@ -254,3 +254,62 @@ def test_bad_input():
         NormalPriorTLSPosterior.from_data(
             D[:1], 0.3, prior=Normal([0.0], [[1.0]]), noise_scale="unknown"
         )
+
+
+def test_eiv_interval_composes_small_sample_and_scale_dof():
+    """Slope half-width = t quantile at 1/nu = 1/(N - m) + 1/((N - m) kappa^2), recomputed."""
+    from bingham_bayes.distributions._eiv import eiv_covariance
+
+    rng = np.random.default_rng(12)
+    D, S = _line(40, 0.35, rng)
+    post = BGTLSPosterior.from_data(D, 4 * S, intercept=True, noise_scale="unknown")
+    n, m = D.shape[0], 2
+    sp = post.scale_posterior()
+    c = sp.scale / sp.shape
+    x = D[:, 0]
+    kappa = 1.0 - c * 4 * S[0, 0] / np.mean((x - x.mean()) ** 2)
+    nu = 1.0 / (1.0 / (n - m) + 1.0 / max(1.0, (n - m) * kappa**2))
+    sd = np.sqrt(np.diag(eiv_covariance(post.conditional())))
+    lo, hi = post.interval(0.9)
+    assert 0.5 * (hi - lo)[0] == pytest.approx(stats.t.ppf(0.95, nu) * sd[0], rel=1e-6)
+    # the error-free intercept: at least the scale's own t, at most the slope's t
+    r = 0.5 * (hi - lo)[1] / sd[1]
+    assert stats.t.ppf(0.95, n - m) <= r <= stats.t.ppf(0.95, nu)
+    # a Normal prior keeps the scale's t alone
+    pr = BGTLSPosterior.from_data(D, 4 * S, intercept=True, noise_scale="unknown",
+                                  prior=Normal([0.0, 0.0], 100.0 * np.eye(2)))
+    lo, hi = pr.interval(0.9)
+    mean, cov = pr._eiv_normal_scaled()
+    np.testing.assert_allclose(0.5 * (hi - lo), stats.t.ppf(0.95, n - m)
+                               * np.sqrt(np.diag(cov)), rtol=1e-9)
+
+
+def test_coverage_two_regressors_low_reliability():
+    """Two correlated regressors, reliability 0.3, N = 50, given noise 4x: 800 sets, 5 SE.
+
+    5 binomial SE (0.039) around 0.95 (false-failure rate about 6e-7 per slope); the
+    uncorrected Student-t of the scale alone covered about 0.905 here, outside it.
+    """
+    rng = np.random.default_rng(31)
+    reps, n, rel = 800, 50, 0.3
+    theta = np.array([1.0, -0.5, 0.5])
+    s2 = (1.0 - rel) / rel
+    L = np.linalg.cholesky([[1.0, 0.5], [0.5, 1.0]])
+    Sig = np.diag([s2, s2, 0.0, s2])
+    hit = np.zeros(2)
+    ok = 0
+    for _ in range(reps):
+        X = rng.standard_normal((n, 2)) @ L.T
+        y = X @ theta[:2] + theta[2]
+        D = np.column_stack([X + np.sqrt(s2) * rng.standard_normal((n, 2)),
+                             np.ones(n), y + np.sqrt(s2) * rng.standard_normal(n)])
+        try:
+            post = BGTLSPosterior.from_data(D, 4 * Sig, noise_scale="unknown")
+            lo, hi = post.interval(0.95)
+        except ValueError:
+            continue
+        ok += 1
+        hit += (lo[:2] <= theta[:2]) & (theta[:2] <= hi[:2])
+    assert ok >= reps - 10
+    se = math.sqrt(0.95 * 0.05 / ok)
+    assert np.all(np.abs(hit / ok - 0.95) < 5 * se), hit / ok
