@@ -52,8 +52,25 @@ The EIV (sandwich) covariance of :mod:`bingham_bayes.approx.eiv` at the scale
 ``res_var``): the curvature of the data term scales as :math:`1/c` and the EIV term
 :math:`K_i` does not depend on :math:`c`, so :math:`V = \hat c H^{-1} + \hat c^2 H^{-1}
 C H^{-1}` (H, C at the given :math:`\Sigma`), fused with a Normal prior as there; the
-quantiles are Student-t with :math:`2a_0 + N - m` degrees of freedom (the uncertainty of
-:math:`\hat c`).
+quantiles are Student-t with :math:`\nu_c = 2a_0 + N - m` degrees of freedom (the
+uncertainty of :math:`\hat c`).
+
+Without a Normal prior the small-sample correction of the known-scale default
+(``_small_sample``: the uncertain denominator :math:`\hat M_{xx}` of the noisy
+coefficients) is composed with it. Rule: each coefficient's known-scale correction,
+evaluated at the noise :math:`\hat c\Sigma`, is a Student-t dof :math:`\nu_j`
+(:math:`\nu_0 = \max(1, (N - m)\hat\kappa_+^2)` on the noisy coefficients; on an
+error-free one the dof whose 97.5 % quantile matches its normal-plus-t quantile;
+:math:`\infty` where nothing is corrected), and the interval uses
+:math:`t_\nu` quantiles with
+
+.. math:: 1/\nu = 1/\nu_j + 1/\nu_c,
+
+Satterthwaite's rule for a ratio over the product of two independent scaled
+chi-square denominators (their relative variances :math:`2/\nu` add, to first
+order). Deterministic; one quadrature and one root per error-free coefficient. With a
+Normal prior the correction is not applied (as for the known scale), so there
+:math:`\nu = \nu_c`.
 """
 
 from __future__ import annotations
@@ -608,9 +625,10 @@ class UnknownScalePosterior(ExactQuadrature):
         confidence : float, optional
             Probability content in (0, 1); default 0.95.
         method : {None, "eiv", "laplace", "quadrature", "sample"}, optional
-            ``"eiv"`` (the default): Student-t quantiles, :math:`2a_0 + N - m` degrees of
-            freedom, of the EIV (sandwich) normal at the estimated scale :math:`\hat c`
-            (module docstring). ``"laplace"``: normal quantiles of :meth:`laplace`.
+            ``"eiv"`` (the default): Student-t quantiles of the EIV (sandwich) normal at
+            the estimated scale :math:`\hat c`, :math:`2a_0 + N - m` degrees of freedom
+            composed (flat prior) with the small-sample dof, :math:`1/\nu = 1/\nu_j +
+            1/\nu_c` (module docstring). ``"laplace"``: normal quantiles of :meth:`laplace`.
             ``"quadrature"`` (Normal prior, m <= 2) / ``"sample"`` (Normal prior,
             m = 1): exact quantiles of :meth:`log_kernel`, which, like the base kernel,
             is too narrow where the regressors' reliability is low.
@@ -646,10 +664,12 @@ class UnknownScalePosterior(ExactQuadrature):
         papers.thesis calibration``, its unknown-scale rows; two correlated regressors,
         given noise 4 times the true one, 400 data sets per cell): ``BGTLSPosterior``
         with an intercept, flat prior, 0.925-0.973 in every cell of reliability 0.3-0.9
-        by N = 50-2000 except N = 50 at reliability 0.5 (slopes 0.915, 0.927) and 0.3
-        (0.907, 0.905): the small-sample under-coverage of the EIV sandwich;
-        ``NormalPriorTLSPosterior`` (weak prior) 0.935-0.968, and 0.917 at reliability
-        0.3, N = 50. The interval of c covers 0.932-0.970 in every cell. The
+        by N = 50-2000 before the small-sample composition, which lifts the N = 50
+        slopes at reliability 0.5 from 0.915, 0.927 to 0.958, 0.955 and at 0.3 from
+        0.907, 0.905 to 0.963, 0.963 (intercept 0.978 to 0.983 and 0.983 to 0.990:
+        conservative, as its first-order interval already is here);
+        ``NormalPriorTLSPosterior`` (weak prior, no composition) 0.935-0.968, and 0.917
+        at reliability 0.3, N = 50. The interval of c covers 0.932-0.970 in every cell. The
         ``"laplace"`` and exact methods ignore the EIV term and are too narrow at low
         reliability, as for the known-scale posterior.
         """
