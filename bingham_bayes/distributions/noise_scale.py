@@ -657,7 +657,7 @@ class UnknownScalePosterior(ExactQuadrature):
         (``y = 1.0 x + 0.5``, true x N(0, 1), the same noise variance on x and y, flat
         prior, Jeffreys' prior on c, 400 data sets per cell, binomial SE 0.011), the
         given Sigma 1/4, 1 and 4 times the true one, reliability 0.5 and 0.9, N = 50 and
-        500: slope 0.938-0.960, intercept 0.932-0.978. The method is scale-invariant (the
+        500: slope 0.938-0.968, intercept 0.932-0.978. The method is scale-invariant (the
         same data with Sigma times any factor give the same intervals), so it inherits
         the calibration of the default EIV interval: trust it where that is calibrated
         (see ``BGTLSPosterior.interval``). Over the calibration map (``python -m
