@@ -61,7 +61,17 @@ It is least exact for per-point variances at low reliability and small N, where 
 first-order intercept interval is already conservative (0.954) and the correction
 takes it to 0.971. In that cell 3 of the 1000 data sets have no EIV interval at all
 (the flat-prior GTLS estimate runs off to infinity: ``EIVUnavailableError``); the
-coverage is over the other 997 (0.960 / 0.968 counting them as misses).
+coverage is over the other 997 (0.960 / 0.968 counting them as misses). The excess
+there is not the correction's dof: on 1000 other data sets of that cell (0.955 / 0.962
+corrected, 0.937 / 0.954 first order) multiplying :math:`\nu_0` by 1.5-4 moves the
+intercept only to 0.960-0.958 (slope 0.947-0.941), and an effective
+:math:`N_{\rm eff} = (\sum v_i)^2/\sum v_i^2` of the weights would lower
+:math:`\nu_0` (wider still); the per-point first-order intercept interval is itself
+conservative.
+
+With an unknown noise scale (``noise_scale``) the same correction, at the noise
+:math:`\hat c\Sigma`, is expressed per coefficient as a Student-t dof
+(:func:`equivalent_dofs`) and composed with the scale's dof there.
 """
 
 from __future__ import annotations
