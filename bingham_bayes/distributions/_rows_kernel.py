@@ -47,6 +47,9 @@ def rows_kernel(theta: np.ndarray, D: np.ndarray, S: np.ndarray, w: np.ndarray, 
     lead = theta.shape[:-1]
     flat = theta.reshape(-1, m)
     P = flat.shape[0]
+    if N == 0:  # no rows: the data term and its derivatives vanish
+        zeros = (np.zeros(lead), np.zeros(lead + (m,)), np.zeros(lead + (m, m)))
+        return zeros[: order + 1]
     X = D[:, :-1]
     S_flat = S.reshape(N * n, n)  # rows (row i, entry a): S_i[a, :]
     S_vec = S.reshape(N, n * n)

@@ -704,3 +704,19 @@ def test_conjugate_prior_refusal_names_prior(Phi, what):
         BGTLSPosterior.from_data(D, 0.1 * np.eye(3), prior=Phi)
     with pytest.raises(ValueError, match=what):
         BGTLSPosterior.from_data(D, 0.1 * np.eye(3), prior=Phi)
+
+
+def test_per_row_posterior_without_rows_is_its_prior():
+    # no rows: the data term vanishes (value, gradient, Hessian), the posterior is the prior
+    from bingham_bayes.distributions._rows_kernel import rows_kernel
+
+    f, g, h = rows_kernel(np.array([[0.3], [1.0]]), np.empty((0, 2)), np.empty((0, 2, 2)),
+                          np.empty(0), 2)  # fmt: skip
+    assert f.shape == (2,) and g.shape == (2, 1) and h.shape == (2, 1, 1)
+    assert not f.any() and not g.any() and not h.any()
+    prior = Normal([0.3], [[4.0]])
+    post = BGTLSPosterior.from_data(np.empty((0, 2)), row_var=np.empty((0, 2)), prior=prior)
+    np.testing.assert_allclose(post.map(), [0.3])
+    lo, hi = post.interval(0.95)
+    np.testing.assert_allclose([lo[0], hi[0]], 0.3 + np.array([-2.0, 2.0]) * 1.959963984540054,
+                               rtol=1e-9)  # fmt: skip
