@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import functools
 import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@functools.cache
 def commit() -> str | None:
-    """Return the short commit of the checkout, with ``-dirty`` when tracked files differ."""
+    """Return the short commit of the checkout, with ``-dirty`` when tracked files differ.
+
+    Read once per process: a benchmark calls it before any work, so that the stamp names
+    the code that ran even when the checkout moves on while it runs.
+    """
 
     def git(*args: str) -> str | None:
         try:

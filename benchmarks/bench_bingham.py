@@ -1025,6 +1025,7 @@ def machine_meta(args) -> dict:
 
 
 def main(argv=None) -> int:
+    _commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument(

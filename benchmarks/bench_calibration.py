@@ -215,6 +215,7 @@ def write_readme(d: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    _commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help=f"{REPS_QUICK} data sets per cell")
     ap.add_argument("--no-peer", action="store_true", help="skip odrpack")

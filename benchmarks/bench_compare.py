@@ -156,6 +156,7 @@ def bench_structural(m, N, *, draws, repeats):
 
 
 def main(argv=None) -> int:
+    _commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="fewer draws, one repeat")

@@ -216,6 +216,7 @@ def table(res: dict) -> str:
 
 
 def main() -> None:
+    _commit()  # the commit that runs, read before any work (cached)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=5)

@@ -225,6 +225,7 @@ def table(res) -> str:
 
 
 def main(argv=None):
+    _commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(HERE / "results" / "bench_recursive.json"))

@@ -55,6 +55,9 @@ def timed(fn, repeats):
 
 
 def main() -> None:
+    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
+
+    commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
@@ -73,8 +76,6 @@ def main() -> None:
         for r in rows:
             if r["m"] == m:
                 r["time_ratio_to_" + methods[0]] = r["seconds"] / base
-    from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
-
     meta = dict(
         commit=commit(),
         date=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),

@@ -931,6 +931,7 @@ def all_cases() -> list[Case]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    _commit()  # the commit that runs, read before any work (cached)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output", default=str(HERE / "results" / "faults_cli.json"))
     ap.add_argument("--only", choices=CLASSES, help="run one class of cases")
