@@ -121,7 +121,8 @@ def test_papers_runs_from_any_directory(tmp_path):
 LAYERS = (
     ("helpers", ("bingham_bayes._version", "bingham_bayes._validate", "bingham_bayes._linalg",
                  "bingham_bayes._callable_module", "bingham_bayes._atomic",
-                 "bingham_bayes._startup", "bingham_bayes._lazy", "bingham_bayes.plotting")),
+                 "bingham_bayes._startup", "bingham_bayes._lazy", "bingham_bayes.plotting",
+                 "bingham_bayes._brentq")),
     ("special functions", ("bingham_bayes.special",)),
     ("batch solvers and the simulator", ("bingham_bayes.tls", "bingham_bayes.simulate")),
     ("distributions", ("bingham_bayes.distributions",)),

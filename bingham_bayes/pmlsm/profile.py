@@ -63,7 +63,8 @@ import math
 import numpy as np
 import scipy.linalg as sla
 from scipy import special  # not scipy.stats, whose import costs the command line 0.3 s
-from scipy.optimize import brentq
+
+from .._brentq import brentq  # scipy's arithmetic without importing scipy.optimize (0.1 s)
 
 __all__ = ["profile_intervals"]
 
