@@ -260,15 +260,18 @@ def synthesize(
     return d[:, :_N1], d[:, _N1:]
 
 
-def _sparse_dot(cols: list[np.ndarray], row: np.ndarray) -> np.ndarray:
-    """``sum_k row[k] cols[k]`` over the non-zeros of ``row`` (contiguous columns)."""
+def _sparse_dot(cols: list[np.ndarray], row: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out = sum_k row[k] cols[k]`` over the non-zeros of ``row`` (contiguous columns).
+
+    Term by term in the order of ``row``: the same floats whatever ``out`` is.
+    """
     nz = np.flatnonzero(row)
     if nz.size == 1 and nz[0] == 10:
-        return row[10] * cols[10]  # the constant of a linear entry
-    acc = row[nz[0]] * cols[nz[0]]
+        return np.multiply(row[10], cols[10], out=out)  # the constant of a linear entry
+    np.multiply(row[nz[0]], cols[nz[0]], out=out)
     for k in nz[1:]:
-        acc += row[k] * cols[k]
-    return acc
+        out += row[k] * cols[k]
+    return out
 
 
 @dataclass(frozen=True)
@@ -618,12 +621,24 @@ _GRAM_CHUNK = 4096
 
 
 def _forms(sig: np.ndarray, ent: _Entries) -> tuple[np.ndarray, np.ndarray]:
-    """``alpha = r P'`` and ``beta = r Q'`` per row, each ``(N-1, 9)``."""
-    prev, curr = sig[:-1].T.copy(), sig[1:].T.copy()
-    cols = list(prev) + list(curr) + [np.ones(prev.shape[1])]  # r = [s(k-1); s(k); 1]
-    alpha = np.stack([_sparse_dot(cols, row) for row in ent.P], axis=1)
-    beta = np.stack([_sparse_dot(cols, row) for row in ent.Q], axis=1)
-    return alpha, beta
+    """``alpha = r P'`` and ``beta = r Q'`` per row, each ``(N-1, 9)``.
+
+    The channels are transposed once into contiguous rows (``s(k-1)`` and ``s(k)`` are
+    views of them) and each entry is summed in one contiguous buffer before it is
+    written into its column: a third of the memory traffic of stacking the entries.
+    """
+    n = sig.shape[0] - 1
+    rows = np.ascontiguousarray(sig.T)
+    # r = [s(k-1); s(k); 1]
+    cols = [rows[c, :-1] for c in range(5)] + [rows[c, 1:] for c in range(5)] + [np.ones(n)]
+    buf = np.empty(n)
+    out = []
+    for M in (ent.P, ent.Q):
+        x = np.empty((n, M.shape[0]))
+        for j, row in enumerate(M):
+            x[:, j] = _sparse_dot(cols, row, buf)
+        out.append(x)
+    return out[0], out[1]
 
 
 def _gram(x: np.ndarray, y: np.ndarray) -> np.ndarray:
