@@ -252,10 +252,13 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
           "noise_scale": noise_scale}  # fmt: skip
     n = len(rec)
     cb, close = _progress_bar(n, progress)
+    # without a bar the record goes to the kernel in one call (the same numbers as in
+    # chunks: the streaming state carries over exactly), with one in chunks between updates
+    chunk = _PROGRESS_CHUNK if cb is not None else max(n, 1)
     t0 = time.perf_counter()
     try:
         with _no_overflow(rec, source):
-            res = identify(rec, joint=joint, progress=cb, **kw)
+            res = identify(rec, joint=joint, progress=cb, chunk=chunk, **kw)
     except ValueError as exc:
         raise CLIError(f"{source}: {_explain_failure(exc, prior)}") from None
     finally:
@@ -343,19 +346,41 @@ def _explain_failure(exc: ValueError, prior: _Prior) -> str:
     return msg
 
 
-def _progress_bar(total: int, enabled: bool):
-    if not enabled:
-        return None, lambda: None
-    from tqdm import tqdm
+#: samples per kernel call while a progress bar may be shown (about 20 ms each)
+_PROGRESS_CHUNK = 20_000
+#: a progress bar appears once the identification is expected to take longer than this
+_PROGRESS_AFTER_S = 1.0
 
-    bar = tqdm(total=total, unit="sample", unit_scale=True, desc="PMLSM-RGTLS", file=sys.stderr)
-    state = {"done": 0}
+
+def _progress_bar(total: int, enabled: bool):
+    """Return the progress callback and its closer; ``(None, no-op)`` when disabled.
+
+    The bar (tqdm, on stderr) appears only when the run is expected to last longer than
+    :data:`_PROGRESS_AFTER_S`, judged after the first chunk: a record done in a fraction
+    of a second shows none (and tqdm is not imported for it).
+    """
+    if not enabled or total <= _PROGRESS_CHUNK:
+        return None, lambda: None
+    state: dict = {"done": 0, "bar": None, "t0": time.perf_counter()}
 
     def cb(done: int) -> None:
+        bar = state["bar"]
+        if bar is None:
+            elapsed = time.perf_counter() - state["t0"]
+            if done >= total or elapsed * total / max(done, 1) <= _PROGRESS_AFTER_S:
+                return
+            from tqdm import tqdm
+
+            bar = state["bar"] = tqdm(total=total, unit="sample", unit_scale=True,
+                                      desc="PMLSM-RGTLS", file=sys.stderr)  # fmt: skip
         bar.update(done - state["done"])
         state["done"] = done
 
-    return cb, bar.close
+    def close() -> None:
+        if state["bar"] is not None:
+            state["bar"].close()
+
+    return cb, close
 
 
 def _validate_theta(theta, rec_val, skip: int):
@@ -403,8 +428,11 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         if n < 3:
             raise CLIError(f"{source}: {n} samples are too few; a record needs at least 3")
         rec_id, rec_val = rec, None
+    # the trajectory is only drawn (trajectory.png): without plots none is recorded (the
+    # posteriors after the record are the same either way)
     ident = _identify(rec_id, prior=prior, forgetting=forgetting, form=form,
-                      record_every=record_every, joint=joint, progress=progress,
+                      record_every=record_every if plots else 0, joint=joint,
+                      progress=progress,
                       source=source, allow_inconsistent=allow_inconsistent,
                       noise_scale=noise_scale)  # fmt: skip
     res = ident.result
@@ -653,14 +681,17 @@ def add_parser(sub) -> None:
     idf.add_argument("--form", choices=("midpoint", "euler"), default="midpoint",
                      help="synthesized-measurement form (default midpoint)")
     idf.add_argument("--record-every", type=int_at_least(0), default=50, metavar="N",
-                     help="trajectory period [samples] (0: only the end; default 50)")
+                     help="trajectory period [samples] of trajectory.png (0: only the "
+                     "end; default 50; none is recorded with --no-plots)")
     idf.add_argument("--validation-split", type=open_fraction, default=0.3, metavar="F",
                      help="fraction held out at the end for validation (default 0.3)")
     idf.add_argument("--no-plots", action="store_true")
     idf.add_argument("--no-validate", action="store_true",
                      help="use every sample for identification, no validation")
     idf.add_argument("--no-joint", action="store_true", help="skip the joint/sandwich posterior")
-    idf.add_argument("--no-progress", action="store_true")
+    idf.add_argument("--no-progress", action="store_true",
+                     help="no progress bar (one is shown on stderr when the identification "
+                     "is expected to take over a second)")
     # record checks and the noise scale (bingham_bayes.pmlsm.checks / .noise_scale)
     idf.add_argument("--allow-inconsistent", action="store_true",
                      help="identify a record that grossly contradicts its noise model or "
