@@ -631,3 +631,27 @@ def test_bad_prior_files_are_refused_before_work(simulated, tmp_path, capsys, no
         assert rc == 2
         _refused(capsys, what)
     assert not (tmp_path / "o").exists()
+
+
+def test_progress_bar_only_for_runs_expected_to_last_over_a_second(monkeypatch, capsys):
+    """The bar appears after the first chunk if the run's projected time exceeds 1 s."""
+    from bingham_bayes import _cli_pmlsm as m
+
+    chunk = m._PROGRESS_CHUNK
+    assert m._progress_bar(100 * chunk, False)[0] is None  # --no-progress
+    assert m._progress_bar(chunk, True)[0] is None  # one chunk: nothing to show
+    total = 100 * chunk
+    for elapsed, shown in ((0.5 * m._PROGRESS_AFTER_S / 100, False),
+                           (2.0 * m._PROGRESS_AFTER_S / 100, True)):  # fmt: skip
+        now = [0.0]
+        monkeypatch.setattr(m.time, "perf_counter", lambda now=now: now[0])
+        cb, close = m._progress_bar(total, True)
+        now[0] = elapsed
+        cb(chunk)  # projected: elapsed * 100
+        now[0] = 50 * elapsed
+        cb(total)
+        close()
+        err = capsys.readouterr().err
+        assert ("PMLSM-RGTLS" in err) is shown, err
+        if shown:
+            assert "100%" in err
