@@ -14,6 +14,9 @@ Measured in one run, pinned to one core with single-threaded BLAS:
   samples, ``--runs`` warm runs of each, interleaved; the long record also as CSV (what
   reading CSV costs); and one first run of a fresh installation (an empty numba cache
   folder: the kernel compiles, announced on stderr, its ``compile_s`` reported apart).
+  The package's bytecode is cached between the runs (``PYTHONPYCACHEPREFIX`` in the
+  temporary folder), as an installation has its ``.pyc`` files, also where the
+  environment sets ``PYTHONDONTWRITEBYTECODE``.
   Targets: the long record at most 2.5 us per sample whole, the short one at most 0.6 s;
 * ``cli_end_to_end``: the slope between the two record lengths (the difference of the
   warm wall times over the difference of the sample counts; the intercept is the fixed
@@ -72,6 +75,12 @@ TARGET = 2.5  # us per sample, the whole run of the long record
 TARGET_SHORT_S = 0.6  # s, the whole run of the short record
 
 
+#: Where the command's subprocesses cache the package's bytecode (set in :func:`main`): an
+#: installation has its ``.pyc`` files, so the warm runs do not compile the package's
+#: source each time even where the environment sets PYTHONDONTWRITEBYTECODE.
+_PYCACHE: dict[str, str] = {}
+
+
 def _cli_run(*args: str, cpu: int | None, env_extra: dict | None = None) -> dict:
     """Run the command line as a user does; wall clock and CPU time of the whole process."""
     exe = Path(sys.executable).with_name("bingham-bayes")
@@ -80,7 +89,9 @@ def _cli_run(*args: str, cpu: int | None, env_extra: dict | None = None) -> dict
         pre = lambda: os.sched_setaffinity(0, {cpu})  # noqa: E731
     else:
         pre = None
-    env = {**os.environ, "PYTHONPATH": str(ROOT), **(env_extra or {})}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **_PYCACHE, **(env_extra or {})}
+    if _PYCACHE:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     proc = subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -250,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        _PYCACHE["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
         paths = {n: tmp / f"rec{n}.npz" for n in (N_LONG, N_SHORT)}
         csv_long = tmp / f"rec{N_LONG}.csv"
         t0 = time.perf_counter()
@@ -303,7 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             "command": "bingham-bayes pmlsm identify REC --output DIR " + " ".join(ident),
             "timed_as": "subprocess wall clock of the installed command (interpreter start-up, "
                         "imports, reading, kernel load, identification, joint posterior, "
-                        "summary.json); CPU time = user + sys of the process",
+                        "summary.json); CPU time = user + sys of the process; the package's "
+                        "bytecode cached between runs as in an installation "
+                        "(PYTHONPYCACHEPREFIX in the temporary folder)",
             "npz_long": long_, "npz_short": short, "csv_long": csv_st,
             "csv_minus_npz_long_s": (None if csv_st is None
                                      else csv_st["wall_s_median"] - long_["wall_s_median"]),
