@@ -159,6 +159,9 @@ class IdentificationResult:
     checks: tuple = ()
     noise_scale: dict | None = None
     lag_aware: Any = None
+    # profile intervals already found, by (confidence, samples streamed): the record's
+    # checks and the command line ask for the same ones (shared by dataclasses.replace)
+    _profile_memo: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     def intervals(self, confidence: float = 0.95, *,
                   method: Literal["profile", "sandwich"] = "profile"):  # fmt: skip
@@ -185,7 +188,15 @@ class IdentificationResult:
             raise ValueError(f"`method` must be 'profile' or 'sandwich'; got {method!r}")
         from .profile import profile_intervals
 
-        return profile_intervals(self, confidence, lag_aware=self.lag_aware)
+        try:
+            key = (float(confidence), self.estimator.n_samples)
+        except (TypeError, ValueError):  # not a number: profile_intervals says so
+            return profile_intervals(self, confidence, lag_aware=self.lag_aware)
+        if key not in self._profile_memo:
+            self._profile_memo[key] = profile_intervals(self, confidence,
+                                                        lag_aware=self.lag_aware)  # fmt: skip
+        lo, hi = self._profile_memo[key]
+        return lo.copy(), hi.copy()
 
     @property
     def notes(self) -> list[str]:
