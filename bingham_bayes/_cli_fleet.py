@@ -34,6 +34,9 @@ def identify(args: argparse.Namespace) -> int:
     from . import _cli_pmlsm
 
     if wants_fleet(args):
+        from . import _startup
+
+        _startup.resume_gc()  # a fleet's client runs Dask: the collector back at once
         return run(args)
     args.data = args.data[0]
     return _cli_pmlsm.pmlsm_identify(args)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _startup
 from ._cli_common import (
     CLIError,
     Parser,
@@ -247,6 +248,7 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     # compile (first run of an installation, announced on stderr) or load the compiled
     # kernel before the clock starts: us_per_sample is the identification's alone
     kernel = prepare(announce=sys.stderr)
+    _startup.resume_gc()  # the start-up's imports are done (bingham_bayes._startup)
     kw = {"prior": prior.normal, "forgetting": forgetting, "form": form,
           "record_every": record_every, "allow_inconsistent": allow_inconsistent,
           "noise_scale": noise_scale}  # fmt: skip
@@ -700,7 +702,8 @@ def add_parser(sub) -> None:
                      help="estimate the scale of each voltage equation's noise covariance "
                      "from the record (the noise covariance is then known only up to a "
                      "factor) and widen or narrow the intervals accordingly")
-    idf.set_defaults(func=pmlsm_identify)
+    # the garbage collector stays paused until the kernel is loaded (_identify)
+    idf.set_defaults(func=pmlsm_identify, gc_paused_until_kernel=True)
 
 
 def simulate_record(*, seed: int, samples: int, noise_scale: float, T_u: float = T_U_IDENT):

@@ -1,4 +1,4 @@
-"""A Ctrl-C while the ``bingham-bayes`` command starts up ends it quietly.
+"""The ``bingham-bayes`` command's start-up: a quiet Ctrl-C, no garbage collection.
 
 Importing the package (numpy, scipy and the package's own modules) takes a moment; a
 KeyboardInterrupt raised then would print a traceback before :func:`bingham_bayes.cli.main`
@@ -6,19 +6,29 @@ could catch it. When the package is imported *as the command* (the ``bingham-bay
 console script or ``python -m bingham_bayes``), :func:`guard` is installed at the top of
 the package's ``__init__`` and turns SIGINT into one line on stderr and exit status 130;
 :func:`release` (called by ``main`` once it can handle the interrupt itself) restores
-Python's handler. Imported as a library, nothing changes. Standard library only.
+Python's handler.
+
+The start-up imports (numpy, scipy, numba and its compiled kernel) create about a
+million long-lived objects and no garbage; Python's cyclic collector scans them anyway,
+two full passes and about 250 young ones, 0.08-0.13 s of CPU per run (13-16 % of a
+short record's whole run), collecting a few dozen objects. As the command, the
+collector is paused at the package's import (:func:`pause_gc`) until the command's
+set-up is done; :func:`resume_gc` then moves every object made so far into the
+permanent generation (:func:`gc.freeze`: never scanned again) and re-enables it.
+Imported as a library, nothing changes. Standard library only.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
 
-__all__ = ["guard", "release", "started_as_command"]
+__all__ = ["guard", "pause_gc", "release", "resume_gc", "started_as_command"]
 
 _PROG = "bingham-bayes"
-_state = {"installed": False}
+_state = {"installed": False, "gc_paused": False}
 
 
 def started_as_command() -> bool:
@@ -69,4 +79,21 @@ def release() -> None:
         _state["installed"] = False
 
 
+def pause_gc() -> None:
+    """Pause the cyclic garbage collector for the start-up (if it is enabled)."""
+    if not _state["gc_paused"] and gc.isenabled():
+        gc.disable()
+        _state["gc_paused"] = True
+
+
+def resume_gc() -> None:
+    """End :func:`pause_gc`: freeze the objects made so far, re-enable the collector."""
+    if _state["gc_paused"]:
+        gc.freeze()
+        gc.enable()
+        _state["gc_paused"] = False
+
+
 guard()  # at import: the package's __init__ imports this module before anything heavy
+if started_as_command():
+    pause_gc()  # until the command's set-up is done (cli._run, the kernel loaded)

@@ -149,6 +149,8 @@ def _run(argv: list[str]) -> int:
     except SystemExit as exc:  # --help (0) or a refused option (2, message printed)
         return exc.code if isinstance(exc.code, int) else 2
     args.argv = argv
+    if not getattr(args, "gc_paused_until_kernel", False):
+        _startup.resume_gc()  # set-up done; pmlsm identify resumes once its kernel is loaded
     try:
         return args.func(args)
     except (CLIError, ValueError, TypeError) as exc:
@@ -162,6 +164,8 @@ def _run(argv: list[str]) -> int:
         except (OSError, ValueError, AttributeError):
             pass
         return 141
+    finally:
+        _startup.resume_gc()
 
 
 class _TerminationUnwinds:
