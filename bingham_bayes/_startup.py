@@ -8,12 +8,12 @@ the package's ``__init__`` and turns SIGINT into one line on stderr and exit sta
 :func:`release` (called by ``main`` once it can handle the interrupt itself) restores
 Python's handler.
 
-The start-up imports (numpy, scipy, numba and its compiled kernel) create about a
-million long-lived objects and no garbage; Python's cyclic collector scans them anyway,
-two full passes and about 250 young ones, 0.08-0.13 s of CPU per run (13-16 % of a
-short record's whole run), collecting a few dozen objects. As the command, the
-collector is paused at the package's import (:func:`pause_gc`) until the command's
-set-up is done; :func:`resume_gc` then moves every object made so far into the
+The start-up imports (numpy, scipy, numba and its compiled kernel) leave about 170,000
+objects tracked by Python's cyclic collector, nearly all of them alive to the end; the
+collector scans them anyway, two full passes and about 250 young ones, 0.08-0.13 s of
+CPU per run (13-16 % of a short record's whole run), collecting a few dozen objects.
+As the command, the collector is paused at the package's import (:func:`pause_gc`)
+until the command's set-up is done; :func:`resume_gc` then moves every object made so far into the
 permanent generation (:func:`gc.freeze`: never scanned again) and re-enables it.
 Imported as a library, nothing changes. Standard library only.
 """
