@@ -13,8 +13,9 @@ objects tracked by Python's cyclic collector, nearly all of them alive to the en
 collector scans them anyway, two full passes and about 250 young ones, 0.08-0.13 s of
 CPU per run (13-16 % of a short record's whole run), collecting a few dozen objects.
 As the command, the collector is paused at the package's import (:func:`pause_gc`)
-until the command's set-up is done; :func:`resume_gc` then moves every object made so far into the
-permanent generation (:func:`gc.freeze`: never scanned again) and re-enables it.
+until the command's set-up is done; :func:`resume_gc` then moves every object made so
+far into the permanent generation (:func:`gc.freeze`: never scanned again) and
+re-enables it.
 Imported as a library, nothing changes. Standard library only.
 """
 
