@@ -183,3 +183,19 @@ def test_plots_draw_every_panel(rec):
         assert len(axes) == 4
         assert all(len(ax.get_lines()) >= 3 for ax in axes)
         plt.close(fig)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_results_do_not_depend_on_recording_or_chunks(rec, backend):
+    """The command line records no trajectory without plots and streams in one call
+    without a progress bar: the posteriors, checks and intervals must be the same floats."""
+    ref = identify(rec, record_every=50, chunk=700, backend=backend)
+    for kw in ({"record_every": 0, "chunk": len(rec)}, {"record_every": 0, "chunk": 997}):
+        res = identify(rec, backend=backend, **kw)
+        for name in ("posterior", "joint", "laplace"):
+            a, b = getattr(ref, name), getattr(res, name)
+            assert np.array_equal(a.mean, b.mean) and np.array_equal(a.cov, b.cov), name
+        assert [c.to_json() for c in res.checks] == [c.to_json() for c in ref.checks]
+        for x, y in zip(res.intervals(0.95), ref.intervals(0.95), strict=True):
+            assert np.array_equal(x, y)
+        assert res.trajectory.index.tolist() == [len(rec)]
