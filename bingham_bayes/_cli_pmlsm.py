@@ -241,6 +241,7 @@ def _identify(rec, *, prior: _Prior, forgetting: float, form: str, record_every:
     from .pmlsm.synthesis import record_covariances
 
     if not is_cached():  # the record's refusals come before a compilation of tens of s
+        _startup.resume_gc()  # compiling makes much cyclic garbage: the collector back first
         try:
             record_covariances(rec.noise_cov, rec, form=form)
         except ValueError as exc:

@@ -33,6 +33,16 @@ _DRIVER = textwrap.dedent(
         return inner(*a, **k)
 
     idm.identify = spy
+    if len(sys.argv) > 3:  # as on a fresh installation: the kernel is to be compiled
+        from bingham_bayes.pmlsm import _kernel_cache as kc
+        real_prepare = kc.prepare
+        kc.is_cached = lambda: False
+
+        def prepare(**kw):
+            seen["during_compilation"] = gc.isenabled()
+            return real_prepare(**kw)
+
+        kc.prepare = prepare
     rc = cli.main(argv)
     seen.update(rc=rc, after_main=gc.isenabled(), frozen=gc.get_freeze_count() > 0)
     sys.stdout.write("\\n" + json.dumps(seen) + "\\n")
@@ -40,9 +50,9 @@ _DRIVER = textwrap.dedent(
 )
 
 
-def _run(kind: str, argv: list[str], cwd) -> dict:
-    proc = subprocess.run([sys.executable, "-c", _DRIVER, kind, json.dumps(argv)], cwd=cwd,
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+def _run(kind: str, argv: list[str], cwd, *extra: str) -> dict:
+    proc = subprocess.run([sys.executable, "-c", _DRIVER, kind, json.dumps(argv), *extra],
+                          cwd=cwd, capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -82,3 +92,12 @@ def test_library_import_leaves_the_collector_alone(record, tmp_path):
     seen = _run("library", argv, tmp_path)
     assert seen == {"at_import": True, "during_identify": True, "rc": 0,
                     "after_main": True, "frozen": False}  # fmt: skip
+
+
+def test_back_before_a_compilation(record, tmp_path):
+    """Compiling the kernel (first run of an installation) makes much cyclic garbage."""
+    argv = ["pmlsm", "identify", str(record), "--output", str(tmp_path / "out"),
+            "--no-plots", "--no-validate", "--no-progress"]  # fmt: skip
+    seen = _run("command", argv, tmp_path, "uncached")
+    assert seen["at_import"] is False and seen["during_compilation"] is True
+    assert seen["rc"] == 0 and seen["after_main"] is True
