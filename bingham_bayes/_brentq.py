@@ -9,6 +9,10 @@ secant steps after the bracket flips, bisection otherwise -- with the same opera
 the same order, so it evaluates the function at the same points and returns the same
 float (checked bit for bit against scipy in ``tests/test_brentq.py``). Standard library
 only.
+
+The order of operations follows scipy's C implementation (``scipy/optimize/Zeros/
+brentq.c``; SciPy is distributed under the BSD 3-Clause license, Copyright (c) 2001-2002
+Enthought, Inc. and 2003 onwards SciPy Developers), itself a form of Brent's ``zeroin``.
 """
 
 from __future__ import annotations
