@@ -52,7 +52,7 @@ from ..tls import (
     _pow2_rescaled,
     as_row_sigmas,
 )
-from . import _bgtls_input, _dask, _eiv, _fit_check, _interface
+from . import _bgtls_input, _dask, _eiv, _fit_check, _interface, _structural_interval
 from ._bgtls_angular import AngularForm
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
@@ -1256,6 +1256,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         "sample": ExactQuadrature._interval_sample,
         "mcmc": ExactQuadrature._interval_mcmc,
         "laplace": ExactQuadrature._interval_laplace,
+        "structural": _structural_interval.interval,
     }
 
     def _default_interval_method(self) -> str:
@@ -1273,6 +1274,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
     def _interval_reason(self, method: str) -> str:
         if method in ("laplace", "eiv"):
             return ""
+        if method == "structural":
+            return _structural_interval.reason(self)
         if not self.is_proper:
             return (
                 "the posterior is improper in theta (only the normal intervals 'eiv' and "

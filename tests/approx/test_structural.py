@@ -1,4 +1,4 @@
-"""Structural EIV reference posterior (bingham_bayes/approx/structural.py).
+"""Structural EIV reference posterior (bingham_bayes/distributions/_structural.py).
 
 The density is checked against independent computations to 1e-10 (per-row Gaussian
 log likelihood by scipy, the inverse-Wishart density by scipy, the Jacobian of the
@@ -181,13 +181,13 @@ def test_bad_input():
 
 def test_warns_when_the_proposal_is_poor(monkeypatch):
     """A proposal that misses the posterior shows as a low acceptance rate."""
-    from bingham_bayes.approx import structural
+    from bingham_bayes.distributions import _structural
 
     rng = np.random.default_rng(6)
     D, Sigma = data_with_covariate(rng)
     mod = StructuralEIV(D, Sigma)
     monkeypatch.setattr(mod, "mode", lambda x0=None: mod.initial_point() + 3.0)
-    monkeypatch.setattr(structural, "PROPOSAL_DF", 50.0)
+    monkeypatch.setattr(_structural, "PROPOSAL_DF", 50.0)
     with pytest.warns(StructuralSamplerWarning):
         mod.sample(draws=200, chains=2, pilot=100, rng=0)
 

@@ -326,7 +326,8 @@ CASES = {
     ),
     "bgtls-hetero-m1": (
         _bgtls_hetero_m1,
-        "ok", "exact", ("eiv", ("eiv", "quadrature", "sample", "mcmc", "laplace")), True,
+        "ok", "exact",
+        ("eiv", ("eiv", "quadrature", "sample", "mcmc", "laplace", "structural")), True,
         ValueError,
     ),
     "bgtls-ls": (
@@ -337,7 +338,8 @@ CASES = {
     ),
     "bgtls-line": (
         _bgtls_line,
-        "ok", NotImplementedError, ("eiv", ("eiv", "quadrature", "mcmc", "laplace")), True,
+        "ok", NotImplementedError,
+        ("eiv", ("eiv", "quadrature", "mcmc", "laplace", "structural")), True,
         ValueError,
     ),
     "ground-truth": (lambda: ground_truth(_np(1)), "ok", "exact", None, False, None),
@@ -509,7 +511,7 @@ def test_interval_table_default_and_shapes(name):
     assert dist.interval_methods == available
     m = dist.dim
     for method in available:
-        kw = {"rng": 0, "size": 1000} if method in ("sample", "mcmc") else {}
+        kw = {"rng": 0, "size": 1000} if method in ("sample", "mcmc", "structural") else {}
         lo, hi = dist.interval(0.9, method=method, **kw)
         assert lo.shape == hi.shape == (m,) and np.all(lo < hi), method
     exact = "quadrature" if "quadrature" in available else "exact" if default == "exact" else None
