@@ -61,6 +61,104 @@ def test_loglik_equals_per_row_gaussian():
     np.testing.assert_allclose(mod.logpdf(P), [mod.logpdf(p) for p in P], rtol=1e-12)
 
 
+def _per_row_reference(mod, phi, D, Sigma_rows):
+    """Log likelihood as a sum of scipy Gaussian log densities, one per row (general k)."""
+    u = mod.unpack(phi)
+    th, G, T = u["theta"], u["Gamma"], u["T"]
+    noisy, exact = mod.noisy_columns, mod.exact_columns
+    obs = np.append(noisy, D.shape[1] - 1)
+    Z = D[:, exact]
+    const = np.ptp(Z, axis=0) == 0
+    A = np.column_stack([np.ones(len(D)), Z[:, ~const]])
+    total = 0.0
+    for i in range(len(D)):
+        mx = A[i] @ G  # E[xi_i]
+        my = mx @ th[noisy] + Z[i] @ th[exact]
+        B = np.vstack([np.eye(noisy.size), th[noisy]])
+        V = B @ T @ B.T + Sigma_rows[i][np.ix_(obs, obs)]
+        total += stats.multivariate_normal(np.append(mx, my), V).logpdf(D[i, obs])
+    return total
+
+
+def _rows_sigma(rng, Sigma, n):
+    """Per-row covariances: Sigma scaled per row and column (correlations kept)."""
+    f = rng.uniform(0.5, 1.5, (n, Sigma.shape[0]))
+    return Sigma[None] * f[:, :, None] * f[:, None, :]
+
+
+def test_per_row_loglik_equals_common_when_rows_are_equal():
+    rng = np.random.default_rng(10)
+    D, Sigma = data_with_covariate(rng)
+    common = StructuralEIV(D, Sigma)
+    rows = StructuralEIV(D, np.repeat(Sigma[None], len(D), axis=0))
+    P = common.initial_point() + rng.normal(0, 0.2, (6, common.dim))
+    np.testing.assert_allclose(rows.logpdf(P), common.logpdf(P), rtol=1e-13)
+    np.testing.assert_allclose(rows.mode(), common.mode(), rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_per_row_loglik_equals_scipy_per_row(k, monkeypatch):
+    """Distinct correlated Sigma_i, one (k = 1: with an exact covariate) or two noisy
+    regressors; batched, and in blocks of parameter vectors (a tiny block size)."""
+    rng = np.random.default_rng(11 + k)
+    if k == 1:
+        D, Sigma = data_with_covariate(rng, n=40)
+    else:
+        n = 40
+        X = rng.normal(size=(n, 2)) @ [[1.0, 0.3], [0.0, 0.8]]
+        D = np.column_stack([X, np.ones(n), X @ [1.0, -0.5] + 0.2])
+        D[:, [0, 1, 3]] += 0.4 * rng.normal(size=(n, 3))
+        Sigma = np.zeros((4, 4))
+        Sigma[np.ix_([0, 1, 3], [0, 1, 3])] = [[0.16, 0.04, 0.02], [0.04, 0.2, 0.0],
+                                               [0.02, 0.0, 0.16]]  # fmt: skip
+    S_rows = _rows_sigma(rng, Sigma, len(D))
+    mod = StructuralEIV(D, S_rows)
+    np.testing.assert_array_equal(mod.noisy_columns, np.arange(k))
+    P = mod.initial_point() + rng.normal(0, 0.2, (4, mod.dim))
+    for phi in P:
+        assert mod.loglik(phi) == pytest.approx(_per_row_reference(mod, phi, D, S_rows),
+                                                rel=1e-12)  # fmt: skip
+    batched = mod.logpdf(P)
+    np.testing.assert_allclose(batched, [mod.logpdf(p) for p in P], rtol=1e-13)
+    from bingham_bayes.distributions import _structural
+
+    monkeypatch.setattr(_structural, "_ROW_BLOCK", 1)  # one parameter vector per block
+    np.testing.assert_allclose(mod.logpdf(P.reshape(2, 2, -1)), batched.reshape(2, 2),
+                               rtol=1e-13)  # fmt: skip
+
+
+def test_per_row_regressor_exact_in_some_rows():
+    """A regressor without noise in some rows (but not all) stays a noisy column."""
+    rng = np.random.default_rng(13)
+    D, Sigma = data_with_covariate(rng, n=30)
+    S_rows = _rows_sigma(rng, Sigma, 30)
+    S_rows[:5, 0, :] = S_rows[:5, :, 0] = 0.0
+    mod = StructuralEIV(D, S_rows)
+    np.testing.assert_array_equal(mod.noisy_columns, [0])
+    phi = mod.initial_point()
+    assert mod.loglik(phi) == pytest.approx(_per_row_reference(mod, phi, D, S_rows), rel=1e-12)
+
+
+def test_per_row_bad_input():
+    rng = np.random.default_rng(14)
+    D, Sigma = data_with_covariate(rng, n=30)
+    S_rows = _rows_sigma(rng, Sigma, 30)
+    with pytest.raises(ValueError, match=r"\(30, 4, 4\)"):
+        StructuralEIV(D, S_rows[:29])
+    bad = S_rows.copy()
+    bad[3, 3, 3] = -0.1
+    with pytest.raises(ValueError, match=r"Sigma\[3\]"):
+        StructuralEIV(D, bad)
+    bad = S_rows.copy()
+    bad[4, 3, :] = bad[4, :, 3] = 0.0  # exact output in row 4
+    with pytest.raises(ValueError, match=r"Sigma\[4\]"):
+        StructuralEIV(D, bad)
+    bad = S_rows.copy()
+    bad[:, 0, :] = bad[:, :, 0] = 0.0  # no noisy regressor in any row
+    with pytest.raises(ValueError, match="no regressor"):
+        StructuralEIV(D, bad)
+
+
 def test_prior_inverse_wishart_and_jacobian():
     """logprior - log IW(T) is log|dT/dphi| (finite differences) plus a constant."""
     rng = np.random.default_rng(1)
@@ -124,6 +222,42 @@ def test_sampler_matches_gauss_hermite_quadrature():
     mcse_sd = np.sqrt(dev2.var() / float(az.ess(dev2))) / (2 * sd)
     assert abs(mean - m40) < 5 * mcse_mean
     assert abs(sd - s40) < 5 * mcse_sd
+    assert idata.attrs["acceptance_rate"] > 0.5
+
+
+def test_per_row_sampler_matches_gauss_hermite_quadrature():
+    """As above with per-row noise variances (uniform 0.5-1.5 sd factors)."""
+    rng = np.random.default_rng(9)
+    n = 120
+    xi = 1.0 + rng.normal(size=n)
+    sd = np.column_stack([0.6 * rng.uniform(0.5, 1.5, n), 0.5 * rng.uniform(0.5, 1.5, n)])
+    D = np.column_stack([xi, 0.8 * xi]) + rng.normal(size=(n, 2)) * sd
+    S_rows = np.zeros((n, 2, 2))
+    S_rows[:, 0, 0], S_rows[:, 1, 1] = sd[:, 0] ** 2, sd[:, 1] ** 2
+    mod = StructuralEIV(D, S_rows)
+    x0 = mod.mode()
+    g = mod._grad(x0)
+    assert np.max(np.abs(g)) < 1e-3  # a stationary point (FD gradient)
+    L = np.linalg.cholesky(np.linalg.inv(-mod.hessian(x0)))
+    u1, w1 = np.polynomial.hermite_e.hermegauss(30)
+    U = np.stack(np.meshgrid(u1, u1, u1, indexing="ij"), -1).reshape(-1, 3)
+    W = np.prod(np.stack(np.meshgrid(w1, w1, w1, indexing="ij"), -1).reshape(-1, 3), 1)
+    phi = x0 + U @ L.T
+    lw = mod.logpdf(phi) + 0.5 * np.sum(U * U, 1) + np.log(W)
+    p = np.exp(lw - lw.max())
+    p /= p.sum()
+    m30 = p @ phi[:, 0]
+    s30 = np.sqrt(p @ (phi[:, 0] - m30) ** 2)
+    import arviz as az
+
+    idata = mod.sample(draws=4000, chains=4, rng=3)
+    th = idata.posterior["theta"].values[..., 0]
+    mean, sd_ = th.mean(), th.std()
+    mcse_mean = sd_ / np.sqrt(float(az.ess(th)))
+    dev2 = (th - mean) ** 2
+    mcse_sd = np.sqrt(dev2.var() / float(az.ess(dev2))) / (2 * sd_)
+    assert abs(mean - m30) < 5 * mcse_mean
+    assert abs(sd_ - s30) < 5 * mcse_sd
     assert idata.attrs["acceptance_rate"] > 0.5
 
 
@@ -193,13 +327,17 @@ def test_warns_when_the_proposal_is_poor(monkeypatch):
 
 
 @pytest.mark.slow
-def test_simulation_based_calibration():
-    """theta, Gamma, T from proper priors; data; 99 thinned posterior draws; ranks."""
-    rng = np.random.default_rng(7)
+@pytest.mark.parametrize("noise", ["common", "rows"])
+def test_simulation_based_calibration(noise):
+    """theta, Gamma, T from proper priors; data; 99 thinned posterior draws; ranks.
+    ``rows``: per-row noise variances (0.5-1.5 times the common ones, fixed)."""
+    rng = np.random.default_rng(7 if noise == "common" else 17)
     sims, L, n = 200, 99, 60
     prior = Normal([1.0, 0.0], 0.5**2 * np.eye(2))
     hp = StructuralHyperprior(T_df=4.0, T_scale=np.array([[3.0]]), Gamma_sd=1.0)
     Sigma = np.diag([0.5, 0.0, 0.5])
+    scale = np.ones((n, 3)) if noise == "common" else rng.uniform(0.5, 1.5, (n, 3)) ** 2
+    S_rows = Sigma[None] * scale[:, :, None]  # diagonal: the rows' variances
     ranks = np.empty((sims, 2), dtype=int)
     for s in range(sims):
         th = prior.sample(rng=rng)
@@ -207,9 +345,10 @@ def test_simulation_based_calibration():
         T = stats.invwishart(df=4.0, scale=3.0).rvs(random_state=rng)
         xi = mu + np.sqrt(T) * rng.normal(size=n)
         D = np.column_stack([xi, np.ones(n), th[0] * xi + th[1]])
-        D[:, [0, 2]] += np.sqrt(0.5) * rng.normal(size=(n, 2))
+        D[:, [0, 2]] += np.sqrt(0.5 * scale[:, [0, 2]]) * rng.normal(size=(n, 2))
         idata = structural_posterior(
-            D, Sigma, prior=prior, hyperprior=hp, draws=250, chains=4, warmup=50, rng=rng
+            D, Sigma if noise == "common" else S_rows, prior=prior, hyperprior=hp,
+            draws=250, chains=4, warmup=50, rng=rng,
         )
         x = idata.posterior["theta"].values.reshape(-1, 2)
         x = x[np.round(np.linspace(0, len(x) - 1, L)).astype(int)]
