@@ -14,14 +14,16 @@ What it needs from the posterior, and so where it applies: noisy regressors (els
 model is ordinary regression and ``"exact"`` is the exact interval); unit row weights
 (no forgetting) and no conjugate prior matrix :math:`\Phi_p` (neither has a structural
 counterpart); and the data's cross-products with a constant. A per-row posterior keeps
-its rows. A common-noise posterior keeps only the square-root factor :math:`R`
-(:math:`R^T R = D^T D`), which holds the column sums only when an intercept's column of
-ones is among the columns (``from_data(..., intercept=True)``); the structural
+its rows. A common-noise posterior keeps only :math:`\Omega = -\tfrac12 D^T D` and a
+square-root factor :math:`R` (:math:`R^T R = D^T D`; from :math:`\Omega` where it has
+none), which hold the column sums only when an intercept's column of ones is among the
+columns (``from_data(..., intercept=True)``); the structural
 likelihood depends on the data only through these cross-products (the module notes of
 :mod:`~bingham_bayes.distributions._structural`), so :math:`N` pseudo-rows
 :math:`Q R` with :math:`Q^T Q = I` and the ones column mapped back onto the ones
-(a Householder reflection) give it exactly. Dask-backed posteriors never gather their
-rows and are not supported.
+(a Householder reflection) give it exactly. Dask-backed posteriors with per-row noise
+never gather their rows and are not supported (with common noise they hold
+:math:`\Omega` like any other).
 """
 
 from __future__ import annotations
@@ -44,7 +46,10 @@ CHAINS, WARMUP, PILOT = 4, 200, 4000
 def reason(post) -> str:
     """Why ``method="structural"`` does not apply to ``post`` ("" where it does)."""
     if _dask.is_dask_rows(post._rows):
-        return "a Dask-backed posterior never gathers its rows, which the structural model needs"
+        return (
+            "a Dask-backed posterior with per-row noise never gathers its rows, which the "
+            "structural model needs"
+        )
     if post._gaussian:
         return (
             "no regressor is noisy: the structural model is ordinary regression there "
@@ -58,7 +63,7 @@ def reason(post) -> str:
                 "a conjugate prior matrix (Phi_p) has no structural counterpart; use a Normal "
                 "prior, or prepend the prior samples as rows"
             )
-        if not post._intercept or post._R is None:
+        if not post._intercept:
             return (
                 "a common-Sigma posterior keeps D'D but not the column sums that the "
                 "structural exposure model's mean needs; build it with "
@@ -82,7 +87,11 @@ def structural_data(post) -> tuple[np.ndarray, np.ndarray]:
         if np.all(S == S[0]):
             return D, S[0]
         return D, S
-    R = np.asarray(post._R, dtype=float)
+    if post._R is not None:
+        R = np.asarray(post._R, dtype=float)
+    else:  # built from Omega alone (a Dask array's one pass): a square root of D'D
+        w, U = np.linalg.eigh(-(post._Omega + post._Omega.T))
+        R = np.sqrt(np.maximum(w, 0.0))[:, None] * U.T
     n = R.shape[1]
     N = int(post._n)
     if N < n:
