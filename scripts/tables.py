@@ -169,6 +169,9 @@ BLOCKS: list[Block] = [
     Block("bench_bingham", "benchmarks/README.md", "benchmarks/results/bench_bingham.json",
           lambda d: _BINGHAM_NOTE + _module("benchmarks/bench_bingham.py").markdown(d),
           stamped=False, begin="<!-- bench_bingham:begin -->"),
+    Block("bench_structural_interval", "benchmarks/README.md",
+          "benchmarks/results/bench_structural_interval.json",
+          _from("benchmarks/bench_structural_interval.py", "table")),
     Block("fig7_7_7_9", "papers/thesis/README.md", "papers/thesis/results/fig7_7-7_9.json",
           _thesis_rows),
     # blocks whose benchmark writes them itself (its own stamp line inside the block)

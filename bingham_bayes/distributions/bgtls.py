@@ -1305,7 +1305,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         ----------
         confidence : float, optional
             Probability content in (0, 1) of each marginal interval; default 0.95.
-        method : {None, "eiv", "exact", "quadrature", "sample", "mcmc", "laplace"}, optional
+        method : {None, "eiv", "exact", "quadrature", "sample", "mcmc", "laplace", "structural"}
             ``"eiv"``: the normal quantiles of
             :func:`~bingham_bayes.approx.eiv.eiv_normal` -- mean the MAP (the GTLS
             estimate without a Normal prior), covariance the errors-in-variables
@@ -1328,6 +1328,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             the Laplace fit). ``"laplace"``: the normal quantiles of :meth:`laplace`
             (the curvature at the MAP). ``"quadrature"``, ``"sample"`` and ``"mcmc"``
             are quantiles of this posterior itself (the thesis's kernel).
+            ``"structural"``: quantiles of ``size`` draws (default 4,000, four chains)
+            of the structural errors-in-variables posterior of the same rows, noise
+            (common or per row) and prior
+            (:class:`~bingham_bayes.approx.structural.StructuralEIV`: the true
+            regressors latent with a Gaussian exposure model, integrated out; the
+            default weak inverse-Wishart prior on their covariance), so the hidden
+            regressors' uncertainty is in it; for noisy regressors, without
+            forgetting or a conjugate prior matrix, with a common ``Sigma`` only with
+            ``intercept=True`` (the column sums are then in :math:`\Omega`); random
+            (``rng``), a few tenths of a second at N = 50.
 
             Default (None): ``"exact"`` for noise-free regressors (where ``"eiv"``
             equals it: the EIV term vanishes), else ``"eiv"``. Where the EIV covariance
@@ -1345,9 +1355,10 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Central quantiles, or the highest-density interval of each marginal (the
             same for the normal methods).
         size : int, optional
-            Draws for ``"sample"`` (default 200,000) and ``"mcmc"`` (20,000).
+            Draws for ``"sample"`` (default 200,000), ``"mcmc"`` (20,000) and
+            ``"structural"`` (4,000).
         rng : numpy.random.Generator or int, optional
-            For ``"sample"`` and ``"mcmc"``.
+            For ``"sample"``, ``"mcmc"`` and ``"structural"``.
         prob : float, optional
             Deprecated name of ``confidence``.
 
@@ -1370,6 +1381,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         -----
         EIVFallbackWarning
             When the default falls back to the exact quantiles.
+        StructuralSamplerWarning
+            For ``"structural"``, when its independence sampler accepts fewer than 10 %
+            of its proposals (the interval is then not to be trusted).
         NoiseModelWarning
             On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
             the noise model (p-value below 1e-3 in either tail).
