@@ -8,7 +8,10 @@ own rows, noise (common or per row, error-free columns and the intercept's colum
 ones as the posterior stores them) and prior (flat or its ``Normal``). Unlike the
 thesis's kernel, which replaces the hidden regressors by their conditional expectation,
 it carries their uncertainty, so it is a credible interval with frequentist coverage at
-low reliability (``benchmarks/bench_structural_interval.py``).
+low reliability: line with an intercept, reliability 0.3, N = 50, flat prior, 1000 data
+sets, coverage [slope, intercept] 0.954, 0.950 with a common ``Sigma`` and 0.953, 0.961
+with per-point variances (``benchmarks/bench_structural_interval.py``; the
+``BGTLSPosterior.interval`` docstring has the other cells).
 
 What it needs from the posterior, and so where it applies: noisy regressors (else the
 model is ordinary regression and ``"exact"`` is the exact interval); unit row weights

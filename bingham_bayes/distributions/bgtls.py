@@ -1421,6 +1421,17 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
           sets). Use them for the posterior itself (e.g. to compare with the thesis), not
           as error bars at low reliability.
         * ``"exact"`` -- the exact posterior of least squares with known noise.
+        * ``"structural"`` -- the structural model's credible interval, calibrated at
+          low reliability and small N with common and per-point noise: line with an
+          intercept, N = 50, flat prior, paired with the default on the same data
+          (``python benchmarks/bench_structural_interval.py``, 4,000 draws): coverage
+          [slope, intercept] 0.954, 0.950 (common ``Sigma``, 1000 data sets; default
+          0.943, 0.946) and 0.953, 0.961 (per-point sd factors 0.5-1.5; default 0.963,
+          0.971) at reliability 0.3; 0.922, 0.938 (common, 400 data sets; default
+          0.945, 0.943) and 0.953, 0.948 (per-point) at reliability 0.9. Its sampler
+          never warned there. It is a different model (the true regressors a Gaussian
+          sample), so with regressors far from Gaussian (a design on a grid, clusters)
+          its coverage is not measured.
         """
         _fit_check.warn_once(self)
         return _interface.dispatch_interval(
