@@ -90,6 +90,7 @@ def test_per_row_noise_equal_in_every_row_is_the_common_model():
     np.testing.assert_array_equal(Dp, with_ones(D))
 
 
+@pytest.mark.filterwarnings("ignore::bingham_bayes.NoiseModelWarning")  # (the exact-x case)
 def test_where_it_does_not_apply():
     rng = np.random.default_rng(3)
     D, V = simulate(rng, 30, 0.5, rows=True)
