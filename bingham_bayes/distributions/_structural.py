@@ -53,7 +53,8 @@ Sampler (and why)
 -----------------
 The latent :math:`\xi_i` are integrated out analytically (the collapsed Gaussian
 marginal above) instead of Gibbs-sampled: one evaluation costs :math:`O(k^3)` whatever
-N (sufficient statistics), and there is no slow mixing between :math:`\theta` and
+N with a common :math:`\Sigma` (sufficient statistics; :math:`O(N k^3)` with per-row
+noise, vectorised), and there is no slow mixing between :math:`\theta` and
 N latent rows, which in data-augmentation Gibbs samplers for measurement error worsens as
 the reliability falls. The remaining :math:`m + pk + k(k+1)/2` parameters live on
 :math:`\mathbb R^d` (``T = L L^T``, :math:`L` lower triangular with log-diagonal;
@@ -223,6 +224,18 @@ class StructuralEIV:
     >>> gtls = BGTLSPosterior.from_data(D[:, [0, 2]], np.diag([0.25, 0.25]), intercept=True)
     >>> np.round(gtls.map(), 3)
     array([1.977, 1.183])
+
+    Per-point noise: one covariance per row (here each row's sds on x and y scaled by
+    factors in 0.5-1.5; the intercept column stays exact in every row):
+
+    >>> f = rng.uniform(0.5, 1.5, size=(300, 3))
+    >>> S_rows = np.zeros((300, 3, 3))
+    >>> S_rows[:, 0, 0], S_rows[:, 2, 2] = (0.5 * f[:, 0]) ** 2, (0.5 * f[:, 2]) ** 2
+    >>> D2 = np.column_stack([x, np.ones(300), 2 * x + 1])
+    >>> D2[:, [0, 2]] += np.sqrt(S_rows[:, [0, 2], [0, 2]]) * rng.normal(size=(300, 2))
+    >>> rows = StructuralEIV(D2, S_rows)
+    >>> rows.exact_columns, np.round(rows.unpack(rows.mode())["theta"], 2)
+    (array([1]), array([2.01, 1.05]))
     """
 
     space = (
