@@ -149,3 +149,14 @@ def test_coverage_per_point_variances():
     cov = hits / reps
     se = np.sqrt(0.95 * 0.05 / reps)
     assert np.all(np.abs(cov - 0.95) < 5 * se), cov
+
+
+@pytest.mark.filterwarnings("ignore::bingham_bayes.NoiseModelWarning")
+@pytest.mark.parametrize("kw", [{"noise_scale": "unknown"}, {"scatter": True}])
+def test_unknown_scale_and_scatter_have_no_structural_interval(kw):
+    rng = np.random.default_rng(6)
+    D, V = simulate(rng, 40, 0.5, rows=False)
+    post = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True, **kw)
+    assert "structural" not in post.interval_methods
+    with pytest.raises(ValueError, match="`method` must be one of"):
+        post.interval(0.95, method="structural", rng=0)
