@@ -119,7 +119,11 @@ def test_bgtls_per_row_variances(rows, scheduler, kw, monkeypatch):
     lazy = BGTLSPosterior.from_data(
         da.from_array(D, chunks=800), row_var=da.from_array(rv, chunks=1100), **kw
     )
-    assert lazy.heteroscedastic and lazy.interval_methods == ref.interval_methods
+    # the structural interval needs the rows in memory: refused for Dask per-row noise
+    in_memory_only = ("structural",)
+    assert lazy.heteroscedastic and lazy.interval_methods == tuple(
+        n for n in ref.interval_methods if n not in in_memory_only
+    )
     _same(ref, lazy)
     theta = ref.map() + 0.01
     for a, b in zip(
