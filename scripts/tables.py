@@ -230,6 +230,9 @@ BLOCKS: list[Block] = [
           _thesis_table, stamped=False),
     Block("thesis_calibration", "papers/thesis/README.md",
           f"{THESIS_RESULTS}/figcalibration-*.json", _thesis_calibration, stamped=False),
+    Block("bench_structural_interval", "benchmarks/README.md",
+          "benchmarks/results/bench_structural_interval.json",
+          _from("benchmarks/bench_structural_interval.py", "table")),
     Block("fig7_7_7_9", "papers/thesis/README.md", "papers/thesis/results/fig7_7-7_9.json",
           _thesis_rows),
     # blocks whose benchmark writes them itself (its own stamp line inside the block)

@@ -52,7 +52,7 @@ from ..tls import (
     _pow2_rescaled,
     as_row_sigmas,
 )
-from . import _bgtls_input, _dask, _eiv, _fit_check, _interface
+from . import _bgtls_input, _dask, _eiv, _fit_check, _interface, _structural_interval
 from ._bgtls_angular import AngularForm
 from ._btls_common import log_z_importance
 from ._exact import ExactQuadrature
@@ -1256,6 +1256,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         "sample": ExactQuadrature._interval_sample,
         "mcmc": ExactQuadrature._interval_mcmc,
         "laplace": ExactQuadrature._interval_laplace,
+        "structural": _structural_interval.interval,
     }
 
     def _default_interval_method(self) -> str:
@@ -1273,6 +1274,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
     def _interval_reason(self, method: str) -> str:
         if method in ("laplace", "eiv"):
             return ""
+        if method == "structural":
+            return _structural_interval.reason(self)
         if not self.is_proper:
             return (
                 "the posterior is improper in theta (only the normal intervals 'eiv' and "
@@ -1302,7 +1305,7 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         ----------
         confidence : float, optional
             Probability content in (0, 1) of each marginal interval; default 0.95.
-        method : {None, "eiv", "exact", "quadrature", "sample", "mcmc", "laplace"}, optional
+        method : {None, "eiv", "exact", "quadrature", "sample", "mcmc", "laplace", "structural"}
             ``"eiv"``: the normal quantiles of
             :func:`~bingham_bayes.approx.eiv.eiv_normal` -- mean the MAP (the GTLS
             estimate without a Normal prior), covariance the errors-in-variables
@@ -1325,6 +1328,16 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             the Laplace fit). ``"laplace"``: the normal quantiles of :meth:`laplace`
             (the curvature at the MAP). ``"quadrature"``, ``"sample"`` and ``"mcmc"``
             are quantiles of this posterior itself (the thesis's kernel).
+            ``"structural"``: quantiles of ``size`` draws (default 4,000, four chains)
+            of the structural errors-in-variables posterior of the same rows, noise
+            (common or per row) and prior
+            (:class:`~bingham_bayes.approx.structural.StructuralEIV`: the true
+            regressors latent with a Gaussian exposure model, integrated out; the
+            default weak inverse-Wishart prior on their covariance), so the hidden
+            regressors' uncertainty is in it; for noisy regressors, without
+            forgetting or a conjugate prior matrix, with a common ``Sigma`` only with
+            ``intercept=True`` (the column sums are then in :math:`\Omega`); random
+            (``rng``), a few tenths of a second at N = 50.
 
             Default (None): ``"exact"`` for noise-free regressors (where ``"eiv"``
             equals it: the EIV term vanishes), else ``"eiv"``. Where the EIV covariance
@@ -1342,9 +1355,10 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Central quantiles, or the highest-density interval of each marginal (the
             same for the normal methods).
         size : int, optional
-            Draws for ``"sample"`` (default 200,000) and ``"mcmc"`` (20,000).
+            Draws for ``"sample"`` (default 200,000), ``"mcmc"`` (20,000) and
+            ``"structural"`` (4,000).
         rng : numpy.random.Generator or int, optional
-            For ``"sample"`` and ``"mcmc"``.
+            For ``"sample"``, ``"mcmc"`` and ``"structural"``.
         prob : float, optional
             Deprecated name of ``confidence``.
 
@@ -1367,6 +1381,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         -----
         EIVFallbackWarning
             When the default falls back to the exact quantiles.
+        StructuralSamplerWarning
+            For ``"structural"``, when its independence sampler accepts fewer than 10 %
+            of its proposals (the interval is then not to be trusted).
         NoiseModelWarning
             On the first :meth:`map` or :meth:`interval`, when :meth:`fit_check` rejects
             the noise model (p-value below 1e-3 in either tail).
@@ -1404,6 +1421,17 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
           sets). Use them for the posterior itself (e.g. to compare with the thesis), not
           as error bars at low reliability.
         * ``"exact"`` -- the exact posterior of least squares with known noise.
+        * ``"structural"`` -- the structural model's credible interval, calibrated at
+          low reliability and small N with common and per-point noise: line with an
+          intercept, N = 50, flat prior, paired with the default on the same data
+          (``python benchmarks/bench_structural_interval.py``, 4,000 draws): coverage
+          [slope, intercept] 0.954, 0.950 (common ``Sigma``, 1000 data sets; default
+          0.943, 0.946) and 0.953, 0.961 (per-point sd factors 0.5-1.5; default 0.963,
+          0.971) at reliability 0.3; 0.922, 0.938 (common, 400 data sets; default
+          0.945, 0.943) and 0.953, 0.948 (per-point) at reliability 0.9. Its sampler
+          never warned there. It is a different model (the true regressors a Gaussian
+          sample), so with regressors far from Gaussian (a design on a grid, clusters)
+          its coverage is not measured.
         """
         _fit_check.warn_once(self)
         return _interface.dispatch_interval(
