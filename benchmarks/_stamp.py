@@ -7,11 +7,15 @@ import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Paths whose edits do not make the measured code ``-dirty`` (results and their tables).
+_NOT_CODE = (":!benchmarks/results", ":!papers/thesis/results", ":!*.md")
 
 
 @functools.cache
 def commit() -> str | None:
-    """Return the short commit of the checkout, with ``-dirty`` when tracked files differ.
+    """Return the short commit of the checkout, with ``-dirty`` when tracked code differs.
+
+    Results (``benchmarks/results``, ``papers/thesis/results``) and markdown do not count.
 
     Read once per process: a benchmark calls it before any work, so that the stamp names
     the code that ran even when the checkout moves on while it runs.
@@ -26,7 +30,7 @@ def commit() -> str | None:
         return out.stdout.strip() if out.returncode == 0 else None
 
     sha = git("rev-parse", "--short", "HEAD")
-    if sha and git("status", "--porcelain", "--untracked-files=no"):
+    if sha and git("status", "--porcelain", "--untracked-files=no", "--", ".", *_NOT_CODE):
         sha += "-dirty"
     return sha
 

@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 
 PACKAGE = "papers.thesis"
+#: Paths whose edits do not make the measured code ``-dirty`` (results and their tables).
+_NOT_CODE = (":!benchmarks/results", ":!papers/thesis/results", ":!*.md")
 HERE = Path(__file__).resolve().parent
 README = HERE / "README.md"
 #: The thesis figures reproduced here (7.12-7.14: a synthetic stand-in).
@@ -77,8 +79,9 @@ def _jsonable(x: Any) -> Any:
 def meta(command: str | None = None) -> dict:
     """Where and when a result was measured: commit, date, machine, load, command.
 
-    ``commit`` is ``git rev-parse --short HEAD`` with ``-dirty`` when tracked files differ
-    from it (``None`` outside a checkout); the stamp of the generated README blocks.
+    ``commit`` is ``git rev-parse --short HEAD`` with ``-dirty`` when tracked code differs
+    from it (results and markdown do not count; ``None`` outside a checkout); the stamp
+    of the generated README blocks.
     """
     import datetime
     import platform
@@ -93,7 +96,7 @@ def meta(command: str | None = None) -> dict:
         return out.stdout.strip() if out.returncode == 0 else None
 
     commit = git("rev-parse", "--short", "HEAD")
-    if commit and git("status", "--porcelain", "--untracked-files=no"):
+    if commit and git("status", "--porcelain", "--untracked-files=no", "--", ".", *_NOT_CODE):
         commit += "-dirty"
     cpu = platform.processor() or platform.machine()
     try:
