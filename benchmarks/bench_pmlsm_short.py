@@ -19,6 +19,14 @@ Usage::
     python benchmarks/bench_pmlsm_short.py [--records 200]
     # -> benchmarks/results/bench_pmlsm_short.json
     python benchmarks/bench_pmlsm_short.py --table   # its markdown table
+    # the command line's defaults (pmlsm simulate --seed 0..199, identify the first 70%):
+    python benchmarks/bench_pmlsm_short.py --records 200 --lengths 10001 --noise 1 \
+        --identify-fraction 0.7 --output benchmarks/results/bench_pmlsm_short_cli.json
+
+With ``--identify-fraction F`` each record of ``n`` samples is simulated whole and its
+first ``round(F n)`` samples identify, as ``bingham-bayes pmlsm identify`` does with its
+default validation split: record ``seed`` is then the one ``bingham-bayes pmlsm simulate
+--seed SEED --samples n`` writes.
 """
 
 from __future__ import annotations
@@ -57,10 +65,15 @@ def main() -> None:
     ap.add_argument("--records", type=int, default=200)
     ap.add_argument("--lengths", type=int, nargs="+", default=[300, 1000, 3000])
     ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
+    ap.add_argument("--identify-fraction", type=float, default=1.0,
+                    help="identify the first round(F n) samples of each record (default 1)")
+    ap.add_argument("--output", type=Path, default=OUT, help=f"JSON path (default {OUT})")
     ap.add_argument("--table", action="store_true", help="print the table of the last run")
     args = ap.parse_args()
+    if not 0.0 < args.identify_fraction <= 1.0:
+        ap.error(f"--identify-fraction must be in (0, 1]; got {args.identify_fraction!r}")
     if args.table:
-        print(table(json.loads(OUT.read_text())))
+        print(table(json.loads(args.output.read_text())))
         return
     theta = pmlsm.PMLSMParams.table_7_1().theta
     rows = []
@@ -74,10 +87,14 @@ def main() -> None:
     for noise in args.noise:
         for n in args.lengths:
             cs, cp, unb, wr, fired, cs_ok, lows = [], [], [], [], [], [], []
+            seeds, sds, errs = [], [], []
+            n_id = int(round(args.identify_fraction * n))
             for seed in range(args.records):
+                rec = record(seed, n, noise)
+                if n_id < n:
+                    rec = rec.slice(0, n_id)
                 try:
-                    res = pmlsm.identify(record(seed, n, noise), record_every=0,
-                                         allow_inconsistent=True)  # fmt: skip
+                    res = pmlsm.identify(rec, record_every=0, allow_inconsistent=True)
                 except ValueError:
                     continue
                 post = res.posterior
@@ -85,6 +102,9 @@ def main() -> None:
                 plo, phi = res.intervals(0.95)
                 cs.append((slo <= theta) & (theta <= shi))
                 cp.append((plo <= theta) & (theta <= phi))
+                seeds.append(seed)
+                sds.append(post.std)
+                errs.append(post.mean - theta)
                 unb.append(~np.isfinite(phi))
                 wr.append((phi - plo) / (shi - np.maximum(slo, 0.0)))
                 lows.append(plo)
@@ -93,6 +113,7 @@ def main() -> None:
                 if not note:
                     cs_ok.append(cs[-1])
             row = {"noise_scale": noise, "samples": n, "records": args.records,
+                   **({} if n_id == n else {"identification_samples": n_id}),
                    "formed": len(cs), "coverage95_sandwich": _mean(cs),
                    "coverage95_profile": _mean(cp), "profile_unbounded": _mean(unb),
                    "profile_width_over_sandwich_median":
@@ -100,7 +121,13 @@ def main() -> None:
                    "profile_low_min": np.min(np.array(lows), axis=0).tolist() if lows else None,
                    "large_sample_note_rate": float(np.mean(fired)) if fired else None,
                    "coverage95_sandwich_where_no_note": _mean(cs_ok),
-                   "records_without_note": len(cs_ok)}  # fmt: skip
+                   "records_without_note": len(cs_ok),
+                   "sd_over_rms_error": (np.sqrt(np.mean(np.square(sds), axis=0)) / np.sqrt(
+                       np.mean(np.square(errs), axis=0))).tolist() if sds else None,
+                   "profile_missed_seeds": {
+                       name: [s for s, c in zip(seeds, cov, strict=True) if not c]
+                       for name, cov in zip(pmlsm.THETA_NAMES, np.array(cp).T, strict=True)}
+                       if cp else None}  # fmt: skip
             rows.append(row)
 
             def fmt(v):
@@ -118,10 +145,13 @@ def main() -> None:
             "wall_s": time.perf_counter() - t0,
             "command": f"python benchmarks/bench_pmlsm_short.py --records {args.records} "
                        f"--lengths {' '.join(map(str, args.lengths))} "
-                       f"--noise {' '.join(map(str, args.noise))}"}  # fmt: skip
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
-    print(f"wrote {OUT}")
+                       f"--noise {' '.join(map(str, args.noise))}"
+                       + ("" if args.identify_fraction == 1.0 else
+                          f" --identify-fraction {args.identify_fraction:g}")
+                       + ("" if args.output == OUT else f" --output {args.output}")}  # fmt: skip
+    args.output.parent.mkdir(exist_ok=True)
+    args.output.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {args.output}")
 
 
 def table(res: dict) -> str:
