@@ -8,17 +8,22 @@ a flat prior, the last 30% validate), at 1/10 and 1 of the eq. 7.25 noise:
   ``large_sample`` note is reported too, but it is no consistency test: it says the
   intervals are in the regime where they are too narrow);
 - the residual checks' p-values (uniform under a calibrated null: the fraction below
-  0.05 / 0.01 and a Kolmogorov-Smirnov p-value);
+  0.05 / 0.01 with its binomial standard error under that null, and a
+  Kolmogorov-Smirnov p-value);
 - ``prior_distance`` with a prior drawn around the truth, N(theta + e, diag((0.2
   theta)^2)), e from the same normal (compatible by construction);
 - the noise scale: on the first ``--scale-records`` records at 1/10 noise, identified
   with the noise covariance times 1/4 and 4: whether the checks flag it without
   ``noise_scale="estimate"`` and the 95% coverage with it.
 
+Each noise level draws its own records (record ``k`` of the ``i``-th level has seed
+``10_000 + 1_000_000 i + k``): the levels are independent measurements, not the same
+noise draws at another scale.
+
 Usage::
 
     python benchmarks/bench_pmlsm_checks.py [--records 300] [--scale-records 200]
-    # -> benchmarks/results/bench_pmlsm_checks.json
+    # -> benchmarks/results/bench_pmlsm_checks.json (--output for another path)
     python benchmarks/bench_pmlsm_checks.py --table   # its markdown tables
 """
 
@@ -68,10 +73,11 @@ def main() -> None:
     ap.add_argument("--scale-records", type=int, default=200)
     ap.add_argument("--samples", type=int, default=20_000)
     ap.add_argument("--noise", type=float, nargs="+", default=[0.1, 1.0])
+    ap.add_argument("--output", type=Path, default=OUT, help=f"JSON path (default {OUT})")
     ap.add_argument("--table", action="store_true", help="print the tables of the last run")
     args = ap.parse_args()
     if args.table:
-        print(table(json.loads(OUT.read_text())))
+        print(table(json.loads(args.output.read_text())))
         return
     theta = pmlsm.PMLSMParams.table_7_1().theta
     load0 = os.getloadavg()
@@ -84,7 +90,7 @@ def main() -> None:
     n_id = int(round(args.samples * 0.7))
     cells = []
     scale_rows = {0.25: [], 4.0: []}
-    for noise in args.noise:
+    for level, noise in enumerate(args.noise):
         fails: dict[str, int] = {}
         ran: dict[str, int] = {}
         pvals = {"residual_eq1": [], "residual_eq2": [], "equations_agree": [],
@@ -93,7 +99,7 @@ def main() -> None:
         t_checks = []
         rng = np.random.default_rng(12345)
         for k in range(args.records):
-            rec = record(10_000 + k, args.samples, noise)
+            rec = record(10_000 + 1_000_000 * level + k, args.samples, noise)
             rid, rval = rec.slice(0, n_id), rec.slice(n_id, None)
             res = pmlsm.identify(rid, record_every=0, allow_inconsistent=True)
             found = list(res.checks)
@@ -148,6 +154,10 @@ def main() -> None:
             if ps.size:
                 pv[name] = {"n": int(ps.size), "below_0.05": float(np.mean(ps < 0.05)),
                             "below_0.01": float(np.mean(ps < 0.01)),
+                            "below_0.001": float(np.mean(ps < 0.001)),
+                            # binomial SE of the fractions if the null is calibrated
+                            "se_0.05": float(np.sqrt(0.05 * 0.95 / ps.size)),
+                            "se_0.01": float(np.sqrt(0.01 * 0.99 / ps.size)),
                             "ks_uniform_p": float(stats.kstest(ps, "uniform").pvalue)}
         cv = np.array(cover)
         cell = {"noise_scale": noise, "records": args.records, "samples": args.samples,
@@ -158,7 +168,8 @@ def main() -> None:
         print(f"noise {noise:g}: " + ", ".join(
             f"{n} {v['failed']}/{v['records']}" for n, v in per.items()))
         print("   p-values: " + ", ".join(
-            f"{n} <0.05 {v['below_0.05']:.3f} <0.01 {v['below_0.01']:.3f} "
+            f"{n} <0.05 {v['below_0.05']:.3f} (SE {v['se_0.05']:.3f}) <0.01 "
+            f"{v['below_0.01']:.3f} (SE {v['se_0.01']:.3f}) "
             f"KS {v['ks_uniform_p']:.2g}" for n, v in pv.items()))  # fmt: skip
         print(f"   coverage {np.round(cv.mean(axis=0), 3).tolist()}, identify with / without "
               f"checks {np.round(np.mean(t_checks, axis=0), 3).tolist()} s")
@@ -182,11 +193,12 @@ def main() -> None:
             "wall_s": time.perf_counter() - t_start,
             "command": "python benchmarks/bench_pmlsm_checks.py " + " ".join(
                 f"--{k.replace('_', '-')} {v if not isinstance(v, list) else ' '.join(map(str, v))}"
-                for k, v in vars(args).items() if k != "table")}  # fmt: skip
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps({"meta": meta, "cells": cells, "noise_scale": scale_out},
-                              indent=2) + "\n")  # fmt: skip
-    print(f"wrote {OUT}")
+                for k, v in vars(args).items() if k not in ("table", "output"))
+            + ("" if args.output == OUT else f" --output {args.output}")}  # fmt: skip
+    args.output.parent.mkdir(exist_ok=True)
+    args.output.write_text(json.dumps({"meta": meta, "cells": cells, "noise_scale": scale_out},
+                                      indent=2) + "\n")  # fmt: skip
+    print(f"wrote {args.output}")
 
 
 def table(res: dict) -> str:
@@ -217,6 +229,10 @@ def table(res: dict) -> str:
             row += (" - |" if v is None else f" {v['below_0.05']:.3f}, {v['below_0.01']:.3f}, "
                     f"{v['ks_uniform_p']:.2g} |")
         lines.append(row)
+    v0 = next(iter(cells[0]["p_values"].values()), {})
+    if "se_0.05" in v0:
+        lines += ["", f"Binomial SE of the fractions under a calibrated null ({v0['n']} "
+                  f"records): {v0['se_0.05']:.3f} (< 0.05), {v0['se_0.01']:.3f} (< 0.01)."]
     ns = res.get("noise_scale", {})
     if ns:
         lines += ["", "| noise covariance given | records | flagged without the option | "
