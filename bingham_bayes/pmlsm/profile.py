@@ -46,6 +46,26 @@ noise  samples  normal (sandwich)           this interval               unbounde
 1      3,000    0.82, 0.69, 0.93, 0.85      0.99, 0.95, 0.95, 0.92      0.34-0.86
 =====  =======  ==========================  ==========================  ===============
 
+At the command line's defaults (``bingham-bayes pmlsm simulate --seed SEED``, 10,001
+samples at the full eq. 7.25 noise; ``identify`` on the first 7,001; seeds 0-199; ``python
+benchmarks/bench_pmlsm_short.py --records 200 --lengths 10001 --noise 1
+--identify-fraction 0.7 --output ...``) this interval covered ``[L_d, L_q, R, Psi_PM]``
+0.99, 0.98, 0.94, 0.915 (binomial SE 0.015), the normal one 0.90, 0.80, 0.935, 0.895.
+``L_d`` there rests on an almost pure-noise column (measured on the same records): the
+true ``Di_d/T_s`` summed in square over the record is 0.9-6.8 (median 2.6) times that
+column's noise variance of *one* row, so the equation-1 MAP of ``L_d`` is far from
+normal (median 386 uH against the true 405, 57% of the seeds below it). The interval's
+two misses of ``L_d`` are seeds 5 (below) and 116 (above). Seed 5 (interval 102-372 uH,
+online MAP 173 uH) is chance, not a defect: its record carries less of that signal than
+92% of the seeds (1.4 noise variances) and its equation-1 sandwich sd of ``L_d`` is at
+the 2nd percentile (45 uH, median 99 uH), so the normal interval is 6.3 sd off; in the
+profile's own measure (equation 1, the units of the bound above) the truth sits at
+:math:`\chi^2_1 = 5.02` (p = 0.025; inside the 99% set the interval is shaped from),
+the largest of the 200 seeds -- the maximum of 200 calibrated :math:`\chi^2_1` exceeds
+it with probability 0.99. That statistic exceeded 3.84 on 3.0% of the seeds: the profile
+is, if anything, conservative there. ``Psi_PM`` covers below 0.95 (17 misses; heavy
+tails: its sd over the rms error is 8.4); ``large_sample`` fires on every such record.
+
 Where it can be trusted: there, with a flat prior; the price is width -- on records of
 a few voltage steps most upper ends are unbounded, because the record does not bound the
 parameter. ``Psi_PM`` (from equation 2 alone, where it is correlated with the weakly
