@@ -87,6 +87,30 @@ def test_residual_null_moments_match_monte_carlo():
         assert v > 1.2 * 2 * m
 
 
+def test_residual_check_statistic_carries_the_verified_null_to_the_map(clean, clean_result):
+    """The check's statistic (at the MAP, the plug-in Sigma_j, the null's moments on every
+    s-th row) against the one at the truth over every row, whose null is verified above.
+
+    The MAP lowers Q by the quadratic form s' H^-1 s of the score: mean tr(H^-1 J), the
+    fit correction, and sd at most sqrt(2) times it (all weight on one chi^2_1), so the
+    drop lies within 5 of those sd of it. The null variance at the MAP is the one at the
+    truth to 1e-3 (measured relative spread 1e-4 on 5,000-sample records at 1/10 noise).
+    """
+    res, sig = clean_result, clean.signals()
+    est, la = res.estimator, res.lag_aware
+    for eq, th, S, H, J, th0 in ((1, la.theta_1, res.Sigma_1, la.H_1, la.J[:3, :3], THETA[:3]),
+                                 (2, la.theta_2, res.Sigma_2, la.H_2, la.J[3:, 3:], THETA)):
+        at_map = ck.equation_statistics(est, eq, th, S, sig, H, J)
+        at_truth = ck.residual_statistics(sig, th0, eq, Sigma=S, noise_cov=clean.noise_cov,
+                                          T_s=T_S, pole_pitch=P.pole_pitch)  # fmt: skip
+        fc = at_truth["mean"] - at_map["mean"]
+        assert fc == pytest.approx(ck._fit_correction(H, J, th, S))
+        drop = at_truth["Q"] - at_map["Q"]
+        assert drop >= 0.0  # the MAP minimises Q (flat prior)
+        assert abs(drop - fc) <= 5 * np.sqrt(2) * fc
+        assert at_map["var"] / at_truth["var"] == pytest.approx(1.0, abs=1e-3)
+
+
 @pytest.mark.parametrize("factor", [0.25, 4.0])
 def test_residual_checks_flag_a_wrong_noise_level(clean, factor):
     with pytest.raises(ck.InconsistentRecordError, match="residual_eq1") as exc:
