@@ -51,6 +51,20 @@ The checks
     \mathbb E Q` estimates the factor on the noise covariance that fits the data.
     ``identify`` takes :math:`t^T C_j t` from the estimator's Gram matrix and the
     moments from at most :data:`NULL_ROWS` rows (every s-th row of a longer record).
+    The null is calibrated on clean records (measured, ``python
+    benchmarks/bench_pmlsm_residual_null.py``; no correction is needed): each of its
+    pieces carries over from the truth to the MAP -- the MAP lowers :math:`Q` by
+    :math:`\mathrm{tr}(H_j^{-1}J_{jj})` on average (measured drop against it, equations
+    1 and 2: 0.19 vs 0.18 and 0.35 vs 0.33 over 600 records of 20,000 samples at 1/10
+    of the eq. 7.25 noise, 1.35 vs 1.36 and 2.84 vs 2.99 at the full noise, SE 0.08 and
+    0.13); :math:`\Sigma_j` from the measured signals changes :math:`t^T\Sigma_j t` by a
+    relative 1e-7 (the residual's noise is that of the current differences, which does
+    not depend on the signals); the products of two noises in the speed columns are
+    below 2e-3 of the residual sd at the full noise (from the noise model), so the
+    residuals are Gaussian and the moments exact up to the plug-in loadings. Over
+    those 600 records and 600 more at the full noise (seeds independent of the
+    benchmark's) 5.5% and 4.8% (equations 1, 2; binomial SE 0.9%) of the p-values fell
+    below 0.05 at either noise level, 0.3-2.0% below 0.01 (SE 0.4%), KS p 0.44-0.98.
 ``equations_agree``
     The two equations' estimates of ``[L_d, L_q, R]`` agree within their joint
     sandwich covariance (:math:`\chi^2_3`). A position or pole pitch in the wrong unit
@@ -88,17 +102,19 @@ The checks
     :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`: from 1/2 to 3 times it (the MAP's own error
     adds to the floor; an error beyond a factor 10).
 
-Measured false-note rates (``python benchmarks/bench_pmlsm_checks.py``: 300 clean Tab. 7.1
-records of 20,000 samples per noise level, the first 14,000 identify, flat prior): at 1/10
-and 1 of the eq. 7.25 noise every consistency check failed on at most 2 of 300 (0.7%;
-``residual_eq2`` 2, ``validation`` 2 of 295 at the full noise, ``prior_distance`` 1 with
-a prior drawn around the truth, the others 0). The residual p-values are uniform (KS p
-0.77-0.91; 7% below 0.05: slightly liberal); ``equations_agree`` is not uniform at the
-full noise (KS p 1e-7) but never reached the note level. ``large_sample`` fired on 0 of
-300 at 1/10 and on 299 of 300 at the full noise, where the normal intervals covered L_q
-and Psi_PM 0.87 and 0.86. ``channel_noise``, ``position_range``, ``time_scale``,
-``excitation`` never fired. A noise covariance 1/4 or 4 times the true one was refused on
-200 of 200 records.
+Measured false-note rates (``python benchmarks/bench_pmlsm_checks.py --records 300
+--scale-records 200``: 300 clean Tab. 7.1 records of 20,000 samples per noise level, each
+level its own draws, the first 14,000 identify, flat prior): at 1/10 and 1 of the eq.
+7.25 noise every consistency check failed on at most 3 of 300 (1.0%; at 1/10
+``residual_eq2`` 2; at the full noise ``validation`` 3 of 298, ``equations_agree`` 1,
+``prior_distance`` 1 with a prior drawn around the truth; the others 0). The residual
+p-values are uniform (KS p 0.051-0.85; below 0.05: 7.0%, 7.0% at 1/10, 4.7%, 5.0% at the
+full noise, binomial SE 1.3%, so within 1.6 SE; see above for 600 more records per
+level); ``equations_agree`` is not uniform at the full noise (KS p 5e-4) and reached the
+note level once. ``large_sample`` fired on 0 of 300 at 1/10 and on 297 of 300 at the
+full noise, where the normal intervals covered L_q and Psi_PM 0.88 and 0.87.
+``channel_noise``, ``position_range``, ``time_scale``, ``excitation`` never fired. A
+noise covariance 1/4 or 4 times the true one was refused on 200 of 200 records.
 """
 
 from __future__ import annotations
