@@ -233,6 +233,12 @@ BLOCKS: list[Block] = [
     Block("bench_structural_interval", "benchmarks/README.md",
           "benchmarks/results/bench_structural_interval.json",
           _from("benchmarks/bench_structural_interval.py", "table")),
+    Block("pmlsm_checks", "papers/thesis/README.md", "benchmarks/results/bench_pmlsm_checks.json",
+          lambda d: _module("benchmarks/bench_pmlsm_checks.py").table(d).rstrip() + "\n",
+          stamped=False),
+    Block("pmlsm_short", "papers/thesis/README.md", "benchmarks/results/bench_pmlsm_short.json",
+          lambda d: _module("benchmarks/bench_pmlsm_short.py").table(d).rstrip() + "\n",
+          stamped=False),
     Block("fig7_7_7_9", "papers/thesis/README.md", "papers/thesis/results/fig7_7-7_9.json",
           _thesis_rows),
     # blocks whose benchmark writes them itself (its own stamp line inside the block)
