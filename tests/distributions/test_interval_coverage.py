@@ -11,15 +11,18 @@ the 18,000 posteriors (B-TLS 0.3 ms each, B-GTLS 0.8 ms, normal prior 5 ms here)
 * The exact posterior quantiles (``method="quadrature"``, B-TLS) cover at the nominal
   rate: window centred on 0.95 (measured 0.9501; the normal-prior posterior's, 0.9486,
   is left out of the suite: 18,000 quadratures cost two minutes).
-* The default interval (``"eiv"``, the errors-in-variables sandwich) is conservative
-  here by 1.1 points: it adds the uncertainty of the hidden true regressors, which this
-  model's inflated noise variance already carries. Measured with these seeds (18,000
-  data sets each): B-TLS and flat B-GTLS 0.9612 (the same intervals: B-GTLS with
-  ``Sigma = s^2 I`` is B-TLS), normal prior N(5, 100) 0.9612. The test states that
-  level (``CONSERVATIVE``) and centres its window on it, so that a change of the
-  default by a point either way is seen (and the docstrings quoting it are updated with
-  it). The settings where the intervals are not calibrated are measured by
-  ``benchmarks/bench_interval_coverage.py`` and quoted in the docstrings.
+* The default interval (``"eiv"``, the errors-in-variables sandwich with its
+  small-sample correction) is conservative here: it adds the uncertainty of the hidden
+  true regressors, which this model's inflated noise variance already carries, and
+  without a Normal prior its Student-t tails widen it a little more (about 165 degrees
+  of freedom here). Measured on seeds independent of the test's (1001-1005, 90,000 data
+  sets, SE 0.0006): B-TLS and flat B-GTLS 0.9644 (the same intervals, to 1e-14: B-GTLS
+  with ``Sigma = s^2 I`` is B-TLS); normal prior N(5, 100) 0.9612 (18,000 data sets,
+  before the small-sample correction, which a Normal prior does not get). The test
+  states these levels (``CONSERVATIVE``) and centres its windows on them, so that a
+  change of the default by a point either way is seen (and the docstrings quoting it
+  are updated with it). The settings where the intervals are not calibrated are
+  measured by ``benchmarks/bench_interval_coverage.py`` and quoted in the docstrings.
 """
 
 import numpy as np
@@ -32,7 +35,7 @@ THETA = 1.8
 REPS = 18_000
 NOISE_VAR, SIGNAL_VAR, N_ROWS = 0.1, 1.0, 200
 #: the default (``"eiv"``) interval's measured coverage in this setting (module docstring)
-CONSERVATIVE = 0.961
+CONSERVATIVE = {"btls": 0.964, "normal-prior": 0.961, "bgtls-flat": 0.964}
 
 MAKERS = {
     "btls": lambda D, s2: BTLSPosterior.from_data(D, s2),
@@ -95,7 +98,8 @@ def test_exact_interval_covers_at_nominal_rate():
 @pytest.mark.parametrize("name", list(MAKERS))
 def test_default_interval_is_conservative_by_the_stated_amount(name):
     c = _coverage(MAKERS[name], seed=78)
-    assert abs(c - CONSERVATIVE) < _window(CONSERVATIVE), (
+    level = CONSERVATIVE[name]
+    assert abs(c - level) < _window(level), (
         f"{name}: default interval covers {c:.4f}; the module docstring states "
-        f"{CONSERVATIVE} (conservative by {CONSERVATIVE - 0.95:.3f})"
+        f"{level} (conservative by {level - 0.95:.3f})"
     )
