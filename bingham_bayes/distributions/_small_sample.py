@@ -81,7 +81,7 @@ import math
 import numpy as np
 from scipy import optimize, special, stats
 
-__all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof", "equivalent_dofs"]
+__all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof", "dofs", "equivalent_dofs"]
 
 #: The two-sided level at which the variance inflation matches the Student-t quantile.
 SMALL_SAMPLE_LEVEL = 0.95
@@ -127,8 +127,8 @@ def _moments_unit(posterior):
     return -2.0 * posterior.Omega[:-1, :-1] / n, np.eye(m), n
 
 
-def dof(posterior, *, scale: float = 1.0) -> float:
-    r"""Degrees of freedom :math:`\nu_0` of the noisy-coefficient block (``inf``: none).
+def dofs(posterior, *, scale: float = 1.0) -> np.ndarray:
+    r"""Degrees of freedom :math:`\nu_j` of each noisy-regressor coefficient (module docstring).
 
     Parameters
     ----------
@@ -139,15 +139,20 @@ def dof(posterior, *, scale: float = 1.0) -> float:
 
     Returns
     -------
-    float
-        :math:`\max(1, (N_{\rm eff} - m)\hat\kappa_+^2)` (module docstring).
+    numpy.ndarray
+        :math:`\max(1, (N_{\rm eff} - m)\hat\kappa_{j+}^2)` for the noisy columns in
+        order (empty where there is none; ``inf`` where no correction applies),
+        :math:`\hat\kappa_j = 1 - \bar\Sigma_{jj} / \tilde m_{jj}` the estimated
+        reliability of column j (its second moment partialled on the error-free columns).
     """
     M, Suu, n = _moments(posterior, scale)
     m = M.shape[0]
     noisy = np.flatnonzero(np.diag(Suu) > 0)
     exact = np.flatnonzero(np.diag(Suu) <= 0)
-    if noisy.size == 0 or not np.isfinite(n) or n <= m:
-        return math.inf
+    if noisy.size == 0:
+        return np.empty(0)
+    if not np.isfinite(n) or n <= m:
+        return np.full(noisy.size, math.inf)
     Mj = M[np.ix_(noisy, noisy)]
     R = getattr(posterior, "_R", None)  # R'R = -2 Omega (BGTLSPosterior, common Sigma)
     if exact.size and R is not None and posterior._EIV_NOISE == "sigma" and not (
@@ -164,17 +169,32 @@ def dof(posterior, *, scale: float = 1.0) -> float:
         try:
             Mj = Mj - Mje @ np.linalg.solve(Me, Mje.T)
         except np.linalg.LinAlgError:
-            return math.inf
-    Sj = Suu[np.ix_(noisy, noisy)]
-    try:
-        L = np.linalg.cholesky(0.5 * (Mj + Mj.T))
-    except np.linalg.LinAlgError:
-        kappa = 0.0
-    else:
-        Li = np.linalg.inv(L)
-        kappa = max(0.0, 1.0 - float(np.linalg.eigvalsh(Li @ Sj @ Li.T)[-1]))
-    nu0 = max(1.0, (n - m) * kappa**2)
-    return math.inf if nu0 > _NU_MAX else nu0
+            return np.full(noisy.size, math.inf)
+    mjj = np.diag(Mj)
+    sjj = np.diag(Suu)[noisy]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(mjj > 0, 1.0 - sjj / mjj, 0.0)
+    kappa = np.clip(np.nan_to_num(kappa, nan=0.0), 0.0, 1.0)
+    nu = np.maximum(1.0, (n - m) * kappa**2)
+    return np.where(nu > _NU_MAX, math.inf, nu)
+
+
+def dof(posterior, *, scale: float = 1.0) -> float:
+    r"""Return the smallest :math:`\nu_j` of :func:`dofs` (``inf``: no noisy regressor).
+
+    Parameters
+    ----------
+    posterior : BGTLSPosterior or BTLSPosterior
+        Without a Normal prior.
+    scale : float, optional
+        Factor on the posterior's noise covariance (default 1).
+
+    Returns
+    -------
+    float
+    """
+    nu = dofs(posterior, scale=scale)
+    return float(nu.min()) if nu.size else math.inf
 
 
 def _sum_quantile(a: float, b: float, nu0: float, p: float) -> float:
@@ -194,25 +214,28 @@ def _sum_quantile(a: float, b: float, nu0: float, p: float) -> float:
 
 
 def _factors(posterior, cov: np.ndarray, scale: float):
-    """Return (nu0, g, J): the dof, the per-coefficient sd factors and the noisy columns."""
-    nu0 = dof(posterior, scale=scale)
-    if not math.isfinite(nu0):
-        return nu0, np.ones(cov.shape[0]), None
+    r"""Return (nu, g, J): the dofs of the noisy columns J, every coefficient's sd factor.
+
+    An error-free coefficient's propagated part carries the heaviest tail of the noisy
+    block, :math:`\min_j \nu_j`.
+    """
+    nu = dofs(posterior, scale=scale)
+    if not np.isfinite(nu).any():
+        return nu, np.ones(cov.shape[0]), None
     _, Suu, _ = _moments(posterior, scale)
     J = np.flatnonzero(np.diag(Suu) > 0)
     VJ = cov[:, J]
     b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
     d = np.diag(cov)
     p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
-    tq = float(stats.t.ppf(p, nu0))
-    g = np.full(d.size, tq / _Z)
+    g = np.ones(d.size)
+    g[J] = np.where(np.isfinite(nu), stats.t.ppf(p, np.minimum(nu, _NU_MAX)) / _Z, 1.0)
+    nu0 = float(nu.min())
     for j in np.setdiff1d(np.arange(d.size), J):
         bj = float(np.clip(b[j], 0.0, d[j]))
         if bj > 0:
             g[j] = _sum_quantile(d[j] - bj, bj, nu0, p) / (_Z * math.sqrt(d[j]))
-        else:
-            g[j] = 1.0
-    return nu0, g, J
+    return nu, g, J
 
 
 def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
@@ -230,8 +253,8 @@ def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
     numpy.ndarray, shape (m, m)
         ``cov`` itself where :math:`\nu_0` is infinite.
     """
-    nu0, g, _ = _factors(posterior, cov, 1.0)
-    if not math.isfinite(nu0):
+    nu, g, _ = _factors(posterior, cov, 1.0)
+    if not np.isfinite(nu).any():
         return cov
     out = cov * g[:, None] * g[None, :]
     return 0.5 * (out + out.T)
@@ -271,10 +294,10 @@ def equivalent_dofs(posterior, cov: np.ndarray, *, scale: float = 1.0) -> np.nda
     -------
     numpy.ndarray, shape (m,)
     """
-    nu0, g, J = _factors(posterior, cov, scale)
+    nu, g, J = _factors(posterior, cov, scale)
     out = np.full(cov.shape[0], math.inf)
-    if not math.isfinite(nu0):
+    if not np.isfinite(nu).any():
         return out
     for j in range(out.size):
-        out[j] = nu0 if j in J else _dof_of_factor(float(g[j]))
+        out[j] = nu[list(J).index(j)] if j in J else _dof_of_factor(float(g[j]))
     return out
