@@ -140,3 +140,59 @@ def test_prior_arguments_are_named_as_passed():
                                          "`prior_mean`"):  # fmt: skip
         NormalPriorTLSPosterior.from_data(D, 0.1, prior_mean=[0.0, 0.0, 0.0],
                                           prior_cov=np.eye(2))  # fmt: skip
+
+
+def test_normaliser_and_kl_include_the_prior_dominated_tails():
+    # The likelihood factor is bounded, so far from the data the posterior is the prior
+    # times a near-constant: for this data set (Fig. 6.1's settings) about 1e-7 of the
+    # mass lies beyond 60 Laplace sd. Reference: mpmath quadrature over the real line of
+    # the kernel written out here (eq. 5.19, no package code). Error model: round-off of
+    # the log densities, eps |log Z| per evaluation, tolerance 8x that (5.8e-14; measured:
+    # log Z exact to the digit, KLs within 2e-15; the 60-sd rule was off 1e-7 in log Z).
+    import mpmath as mp
+
+    rng = np.random.default_rng(np.random.SeedSequence(60_102).spawn(103)[102])
+    x_bar = rng.standard_normal(50)
+    D = np.c_[x_bar, 1.8 * x_bar] + math.sqrt(0.5) * rng.standard_normal((50, 2))
+    post = NormalPriorTLSPosterior.from_data(D, 0.5, prior=Normal([5.0], [[100.0]]))
+    with mp.workdps(25):
+        _check_prior_tails(post, D)
+
+
+def _check_prior_tails(post, D):
+    import mpmath as mp
+
+    from bingham_bayes import ground_truth, kl
+
+    col = [[mp.mpf(float(v)) for v in D[:, j]] for j in (0, 1)]
+    sxx, sxy, syy = (mp.fsum(a * b for a, b in zip(col[i], col[j], strict=True))
+                     for i, j in ((0, 0), (0, 1), (1, 1)))
+
+    def log_kernel(t):
+        return (-(t * t * sxx - 2 * t * sxy + syy) / (1 + t * t)  # 2 s^2 = 1
+                - (t - 5) ** 2 / 200 - mp.log(200 * mp.pi) / 2)
+
+    lap, vb = post.laplace(), post.vb()
+    c, s = float(lap.mean[0]), float(lap.std[0])
+    pts = [-mp.inf, -395, -95, -25, c - 60 * s, c - 8 * s, c - s, c, c + s, c + 8 * s,
+           c + 60 * s, 35, 105, 405, mp.inf]
+    ref = log_kernel(mp.mpf(c))
+    log_z = ref + mp.log(mp.quad(lambda t: mp.exp(log_kernel(t) - ref), pts))
+    tail = 1 - mp.quad(lambda t: mp.exp(log_kernel(t) - log_z), [c - 60 * s, c, c + 60 * s])
+    assert tail > 5e-8  # the case: mass a +-60 Laplace-sd rule misses (its KL off 2e-4)
+    tol = 8 * np.finfo(float).eps * abs(float(log_z))
+    g = ground_truth(post)
+    assert abs(g.log_z - float(log_z)) < tol
+    for q in (lap, vb):
+        mq, vq = mp.mpf(float(q.mean[0])), mp.mpf(float(q.cov[0, 0]))
+
+        def log_q(t, mq=mq, vq=vq):
+            return -(t - mq) ** 2 / (2 * vq) - mp.log(2 * mp.pi * vq) / 2
+
+        def log_p(t):
+            return log_kernel(t) - log_z
+
+        p_q = mp.quad(lambda t, lq=log_q: mp.exp(log_p(t)) * (log_p(t) - lq(t)), pts)
+        q_p = mp.quad(lambda t, lq=log_q: mp.exp(lq(t)) * (lq(t) - log_p(t)), pts)
+        assert abs(kl(g, q).value - float(p_q)) < tol
+        assert abs(kl(q, g).value - float(q_p)) < tol
