@@ -110,7 +110,12 @@ def analyse_61(D: np.ndarray) -> dict:
     post = posterior_61(D)
     lap = post.laplace()
     vb = post.vb()
+    # dense around the Laplace fit, and beyond it out to 40 prior sd: the likelihood
+    # factor is bounded, so the tails are the prior's (up to 1e-7 of the mass lies
+    # beyond 60 Laplace sd)
     x = _grid(float(lap.mean[0]), float(lap.std[0]))
+    wide = _grid(PRIOR_MEAN, np.sqrt(PRIOR_VAR), width=40.0, n=400001)
+    x = np.concatenate([wide[wide < x[0]], x, wide[wide > x[-1]]])
     p, log_z = _normalise(x, post.log_kernel(x))
     logp = np.log(np.maximum(p, 1e-300))
     exact = _moments(x, p)

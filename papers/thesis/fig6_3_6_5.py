@@ -130,7 +130,13 @@ def run_64(output_dir: Path, *, quick: bool, map_fn) -> dict:
                 "quantity": f"mean KL at k = {int(k[mid])}: VB-RTLS / VB-RTLS(10)",
                 "thesis": "i_max = 10 converges significantly faster",
                 "ours": [early["VB-RTLS"], early["VB-RTLS (i_max=10)"]],
-                "note": "",
+                # the mean rests on a few slow runs (a sample that makes the ELBO's
+                # Hessian indefinite stalls VB-RTLS for a sample or two)
+                "note": "; ".join(
+                    f"{name}: median {np.nanmedian(series[name][:, mid]):.1e}, "
+                    f"KL > 1e-6 in {int(np.sum(series[name][:, mid] > 1e-6))} of {reps} runs"
+                    for name in ("VB-RTLS", "VB-RTLS (i_max=10)")
+                ),
             },
         ],
     }
