@@ -14,22 +14,28 @@ at reliability 0.3, N = 50 the sandwich interval covers 0.92-0.935).
 Rule (Satterthwaite, then exact quantiles)
 ------------------------------------------
 Treat the denominator as a scaled chi-square with matching relative variance:
-the standardised error of the noisy-regressor coefficients J is Student-t with
+the standardised error of the coefficient of noisy regressor column j is Student-t with
 
-.. math:: \nu_0 = \max\big(1, (N_{\rm eff} - m)\,\hat\kappa_+^2\big),
-          \qquad \hat\kappa = 1 - \lambda_{\max}\big(\tilde m_{xx}^{-1}\bar\Sigma_{uu}\big),
+.. math:: \nu_j = \max\big(1, (N_{\rm eff} - m)\,\hat\kappa_{j+}^2\big),
+          \qquad \hat\kappa_j = 1 - \bar\Sigma_{jj} / \tilde m_{jj},
 
 :math:`\tilde m_{xx}` the second moments of the noisy regressor columns partialled on
 the error-free ones (centred, for an intercept), :math:`\bar\Sigma_{uu}` their mean
 noise covariance (per-row noise: both weighted by the fit's weights :math:`1/s_i`),
-:math:`\hat\kappa_+ = \max(\hat\kappa, 0)` the smallest estimated reliability. An
+:math:`\hat\kappa_{j+} = \max(\hat\kappa_j, 0)` the estimated reliability of column j.
+With one noisy regressor this is the exact Satterthwaite match. With several, each
+column's own reliability is used: the smallest reliability over all directions of the
+block (:math:`1 - \lambda_{\max}(\tilde m_{xx}^{-1}\bar\Sigma_{uu})`, an earlier rule)
+made two correlated regressors at reliability 0.3, N = 50 about 6 times the
+first-order width (coverage 0.99-1.00); the per-column rule is still conservative
+there (measured below).An
 error-free coefficient j (the intercept) is its part given the noisy ones, normal with
 the first-order variance :math:`a_j = V_{jj} - b_j`, plus the propagated part
 :math:`b_j = V_{jJ}V_{JJ}^{-1}V_{Jj}`, which carries the :math:`t_{\nu_0}` tail: its
 quantile is that of :math:`\sqrt{a_j}Z + \sqrt{b_j}T_{\nu_0}` (one-dimensional
 quadrature over the t CDF, 4000 nodes). The corrected covariance is :math:`GVG`,
 :math:`G = \operatorname{diag}(g_j)`, :math:`g_j = q_j / (z_{0.975}\sqrt{V_{jj}})`
-with :math:`q_j` the 97.5 % quantile (:math:`t_{\nu_0,0.975}\sqrt{V_{jj}}` on J): its
+with :math:`q_j` the 97.5 % quantile (:math:`t_{\nu_j,0.975}\sqrt{V_{jj}}` on J): its
 95 % normal interval is exactly these quantiles (at other levels it is the
 variance-scaled approximation; correlations are kept). The correction is of order
 1/(N kappa^2): it vanishes as N grows, for noise-free regressors, and is not applied

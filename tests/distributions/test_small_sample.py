@@ -42,6 +42,24 @@ def test_dof_by_hand_common_sigma():
     np.testing.assert_allclose(_small_sample.dof(post), max(1.0, 48 * kappa**2), rtol=1e-10)
 
 
+def test_dofs_by_hand_two_noisy_regressors():
+    # each noisy coefficient's dof from its own column's reliability (centred moments,
+    # its noise variance), and each slope's sd ratio its own t quantile ratio
+    rng = np.random.default_rng(5)
+    N, s2 = 60, 1.5
+    X = rng.standard_normal((N, 2)) @ np.linalg.cholesky([[1.0, 0.5], [0.5, 1.0]]).T
+    D = np.column_stack([X + np.sqrt(s2) * rng.standard_normal((N, 2)),
+                         X @ [1.5, -0.7] + 0.5 + np.sqrt(s2) * rng.standard_normal(N)])
+    post = BGTLSPosterior.from_data(D, s2 * np.eye(3), intercept=True)
+    Xc = D[:, :2] - D[:, :2].mean(axis=0)
+    kappa = 1.0 - s2 / np.mean(Xc**2, axis=0)
+    nu = np.maximum(1.0, (N - 3) * kappa**2)
+    np.testing.assert_allclose(_small_sample.dofs(post), nu, rtol=1e-10)
+    assert _small_sample.dof(post) == pytest.approx(nu.min(), rel=1e-10)
+    ratio = np.sqrt(np.diag(eiv_normal(post).cov) / np.diag(eiv_covariance(post)))
+    np.testing.assert_allclose(ratio[:2], stats.t.ppf(0.975, nu) / Z975, rtol=1e-10)
+
+
 def test_slope_t_ratio_and_intercept_convolution_quantile():
     D, V = _line(50, 0.3, 1)
     post = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True)
