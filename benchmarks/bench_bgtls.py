@@ -308,11 +308,11 @@ def main(argv=None):
     print(f"\nwrote {args.out}")
 
 
-if __name__ == "__main__":
-    main()
-
-
 def _commit() -> str | None:
     from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
 
     return commit()
+
+
+if __name__ == "__main__":
+    main()

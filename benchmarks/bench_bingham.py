@@ -1095,11 +1095,11 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 def _commit() -> str | None:
     from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
 
     return commit()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -984,11 +984,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
 def _commit() -> str | None:
     from _stamp import commit  # benchmarks/_stamp.py (this folder is on the path when run)
 
     return commit()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
