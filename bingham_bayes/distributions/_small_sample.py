@@ -63,6 +63,16 @@ reliability N    noise  default        first order
 0.9         500  rows   0.945, 0.932   0.945, 0.932
 =========== ==== ====== ============== ==============
 
+Two correlated regressors (the calibration map, ``python -m papers.thesis calibration``:
+``y = 1.5 x1 - 0.7 x2 + 0.5``, correlation 0.5, error-free intercept, 400 data sets per
+cell, coverage [x1, x2, intercept] with median |err| / sd, 0.674 when calibrated): at
+reliability 0.3, N = 50 0.97 / 0.97 / 1.00 (0.19-0.26; first order 0.93 / 0.93 / 0.98
+with 0.53), conservative: the per-column reliability is itself noisy at N = 50 and the
+dof falls to its floor in many data sets; at reliability 0.5, N = 50 0.96 / 0.96 / 0.98
+(0.48); 0.94-0.98 in every other cell of reliability 0.3-0.9 by N = 50-2000. There the
+structural reference (``interval(method="structural")``) covers 0.97 / 0.92 / 0.99 with
+0.61-0.64.
+
 It is least exact for per-point variances at low reliability and small N, where the
 first-order intercept interval is already conservative (0.954) and the correction
 takes it to 0.971. In that cell 3 of the 1000 data sets have no EIV interval at all

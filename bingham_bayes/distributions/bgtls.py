@@ -1313,10 +1313,14 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Normal prior by the curvature-adjusted likelihood), which adds the
             uncertainty of the hidden true regressors that the kernel's curvature
             misses; without a Normal prior its tails get a small-sample correction
-            (Student-t on the noisy-regressor coefficients with (N - m) kappa^2
-            degrees of freedom, kappa the estimated reliability; reliability 0.3,
-            N = 50, line with intercept: slope / intercept 0.943 / 0.946, per-point
-            variances 0.963 / 0.971, ``benchmarks/bench_small_sample.py``);
+            (Student-t on each noisy-regressor coefficient with (N - m) kappa_j^2
+            degrees of freedom, kappa_j its column's estimated reliability;
+            reliability 0.3, N = 50, line with intercept: slope / intercept 0.943 /
+            0.946, per-point variances 0.963 / 0.971, ``benchmarks/bench_small_sample.py``;
+            two correlated regressors, the calibration map: 0.97 / 0.97 / 1.00 at
+            reliability 0.3, N = 50, where it is conservative, widths about 2.7 times
+            the first order's, and 0.94-0.98 elsewhere; ``method="structural"`` is the
+            better interval at low reliability and small N);
             deterministic, cheap after the MAP. ``"exact"`` (noise-free
             regressors, proper): the kernel is Gaussian, equal to :meth:`laplace`.
             ``"quadrature"`` (proper, m <= 2): exact marginal quantiles of
