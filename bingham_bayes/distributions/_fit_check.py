@@ -229,6 +229,7 @@ class _Data:
     S: np.ndarray | None = None  # (N, n, n) (rows)
     family: Any = None  # the posterior's class (rows: its damped Newton refits)
     lazy: Any = None  # per-row noise in a Dask array (kind "dask"): the posterior's rows
+    flat: Any = None  # rows: the posterior itself where its MAP is the flat-prior one
 
 
 def _family(post: Any) -> str | None:
@@ -256,7 +257,10 @@ def _ingredients(post: Any) -> _Data | str:
             D, S, w = post._rows
             if not np.all(w == 1.0):
                 return "the rows carry weights"
-            return _Data("rows", m, D.shape[0], D=D, S=S, family=type(post))
+            # no prior (and unit weights): the posterior's own MAP is the minimiser of Q,
+            # found by the same solver on the same rows; no second solve is needed
+            flat = post if post._prior is None and getattr(post, "_phi", None) is None else None
+            return _Data("rows", m, D.shape[0], D=D, S=S, family=type(post), flat=flat)
         phi = getattr(post, "_phi", None)
         Om = post._Omega if phi is None else post._Omega - phi
         return _Data("gram", m, N, M=-2.0 * Om, Sigma=post._Sigma)
@@ -402,6 +406,13 @@ def _minimum(d: _Data) -> tuple[float, np.ndarray]:
         q, th = float(q), t[:-1]
     elif d.kind == "dask":  # the flat-prior MAP over the chunks (each Newton step a pass)
         q, th = _qmin_dask(d)
+    elif d.flat is not None:  # the posterior's own (flat-prior) MAP, computed once
+        try:
+            th = np.asarray(d.flat._map, dtype=float)
+        except ValueError:  # no finite mode: as the twin's solver would find
+            q, th = _qmin_rows(d.family, d.D, d.S)
+        else:
+            q = -2.0 * float(_linalg_rows_value(th, d.D, d.S))
     else:
         q, th = _qmin_rows(d.family, d.D, d.S)
     if not (math.isfinite(q) and np.all(np.isfinite(th))):
