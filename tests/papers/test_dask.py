@@ -38,6 +38,8 @@ def _figure_json(output: Path, *backend: str) -> dict:
     assert _runner.main(argv) == 0
     data = json.loads((output / f"{_runner.stem(FIGURE)}.json").read_text())
     data.pop("wall_s")
+    meta = data.pop("meta")  # where and when: differs between the two runs
+    assert meta["command"].startswith(f"python -m papers.thesis {FIGURE} --output OUT")
     return data
 
 
