@@ -23,7 +23,6 @@ import json
 import os
 import platform
 import subprocess
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -111,13 +110,9 @@ def write_readme() -> None:
     The block is registered in ``scripts/tables.py``, which renders it with
     :func:`markdown` (and ``tests/test_generated_tables.py`` checks it).
     """
-    import importlib.util
+    from _stamp import write_block  # benchmarks/_stamp.py (this folder is on the path when run)
 
-    spec = importlib.util.spec_from_file_location("_tables", HERE.parent / "scripts" / "tables.py")
-    tables = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = tables  # (its dataclasses look their module up)
-    spec.loader.exec_module(tables)
-    tables.write(only=("bench_small_sample",))
+    write_block("bench_small_sample")
 
 
 def main() -> None:
