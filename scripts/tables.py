@@ -136,17 +136,10 @@ def _inner(block: str) -> str:
 def _thesis_rows(d: dict) -> str:
     """Render the comparison rows of one ``python -m papers.thesis FIG`` JSON."""
     _papers()
-    from papers.thesis._runner import _fmt
+    from papers.thesis._runner import comparison_rows
 
-    fig = d.get("figure", "")
-    tag = " (quick)" if d.get("quick") else ""
     lines = ["| Fig. | quantity | thesis | ours | note |", "|---|---|---|---|---|"]
-    for row in d.get("comparison", []):
-        lines.append(
-            f"| {fig}{tag} | {_fmt(row.get('quantity'))} | {_fmt(row.get('thesis'))} | "
-            f"{_fmt(row.get('ours'))} | {_fmt(row.get('note', ''))} |"
-        )
-    return "\n".join(lines)
+    return "\n".join(lines + comparison_rows(d))
 
 
 THESIS_RESULTS = "papers/thesis/results"

@@ -388,6 +388,17 @@ def _fmt(x: Any) -> str:
     return str(x).replace("|", "\\|")
 
 
+def comparison_rows(data: dict, fig: str | None = None) -> list[str]:
+    """Markdown rows of one figure JSON's ``comparison`` (``fig``: default its id)."""
+    fig = data.get("figure", "") if fig is None else fig
+    tag = " (quick)" if data.get("quick") else ""
+    return [
+        f"| {fig}{tag} | {_fmt(row.get('quantity'))} | {_fmt(row.get('thesis'))} | "
+        f"{_fmt(row.get('ours'))} | {_fmt(row.get('note', ''))} |"
+        for row in data.get("comparison", [])
+    ]
+
+
 def render_table(output: Path) -> str:
     """Markdown table of reproduced vs published numbers from the JSONs in ``output``."""
     output = Path(output)
@@ -406,12 +417,7 @@ def render_table(output: Path) -> str:
         if not rows:
             skipped.append(str(fig))
             continue
-        tag = " (quick)" if data.get("quick") else ""
-        for row in rows:
-            lines.append(
-                f"| {fig}{tag} | {_fmt(row.get('quantity'))} | {_fmt(row.get('thesis'))} | "
-                f"{_fmt(row.get('ours'))} | {_fmt(row.get('note', ''))} |"
-            )
+        lines += comparison_rows(data, fig)
     if skipped:
         lines.append("")
         lines.append("No comparison rows in the JSON of: " + ", ".join(skipped) + ".")
