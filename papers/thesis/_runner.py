@@ -38,8 +38,6 @@ from typing import Any
 import numpy as np
 
 PACKAGE = "papers.thesis"
-#: Paths whose edits do not make the measured code ``-dirty`` (results and their tables).
-_NOT_CODE = (":!benchmarks/results", ":!papers/thesis/results", ":!*.md")
 HERE = Path(__file__).resolve().parent
 README = HERE / "README.md"
 #: The thesis figures reproduced here (7.12-7.14: a synthetic stand-in).
@@ -79,25 +77,19 @@ def _jsonable(x: Any) -> Any:
 def meta(command: str | None = None) -> dict:
     """Where and when a result was measured: commit, date, machine, load, command.
 
-    ``commit`` is ``git rev-parse --short HEAD`` with ``-dirty`` when tracked code differs
-    from it (results and markdown do not count; ``None`` outside a checkout); the stamp
-    of the generated README blocks.
+    ``commit`` is :func:`benchmarks._stamp.commit` (``git rev-parse --short HEAD`` with
+    ``-dirty`` when tracked code differs from it; results and markdown do not count;
+    ``None`` outside a checkout), read once per process; the stamp of the generated
+    README blocks.
     """
     import datetime
     import platform
-    import subprocess
 
-    def git(*args: str) -> str | None:
-        try:
-            out = subprocess.run(["git", "-C", str(HERE), *args], capture_output=True,
-                                 text=True, timeout=10)  # fmt: skip
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return out.stdout.strip() if out.returncode == 0 else None
+    if str(HERE.parents[1]) not in sys.path:
+        sys.path.insert(0, str(HERE.parents[1]))  # the repository root (benchmarks/)
+    from benchmarks._stamp import commit as _commit
 
-    commit = git("rev-parse", "--short", "HEAD")
-    if commit and git("status", "--porcelain", "--untracked-files=no", "--", ".", *_NOT_CODE):
-        commit += "-dirty"
+    commit = _commit()
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
