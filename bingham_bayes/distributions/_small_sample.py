@@ -161,7 +161,11 @@ def dofs(posterior, *, scale: float = 1.0) -> np.ndarray:
         :math:`\hat\kappa_j = 1 - \bar\Sigma_{jj} / \tilde m_{jj}` the estimated
         reliability of column j (its second moment partialled on the error-free columns).
     """
-    M, Suu, n = _moments(posterior, scale)
+    return _dofs(posterior, *_moments(posterior, scale))
+
+
+def _dofs(posterior, M: np.ndarray, Suu: np.ndarray, n: float) -> np.ndarray:
+    """:func:`dofs` from the moments ``_moments`` returns."""
     m = M.shape[0]
     noisy = np.flatnonzero(np.diag(Suu) > 0)
     exact = np.flatnonzero(np.diag(Suu) <= 0)
@@ -235,10 +239,10 @@ def _factors(posterior, cov: np.ndarray, scale: float):
     An error-free coefficient's propagated part carries the heaviest tail of the noisy
     block, :math:`\min_j \nu_j`.
     """
-    nu = dofs(posterior, scale=scale)
+    M, Suu, n = _moments(posterior, scale)  # once: a pass over the rows for per-row noise
+    nu = _dofs(posterior, M, Suu, n)
     if not np.isfinite(nu).any():
         return nu, np.ones(cov.shape[0]), None
-    _, Suu, _ = _moments(posterior, scale)
     J = np.flatnonzero(np.diag(Suu) > 0)
     VJ = cov[:, J]
     b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
