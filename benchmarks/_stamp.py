@@ -35,18 +35,24 @@ def commit() -> str | None:
     return sha
 
 
-def write_block(name: str) -> list[str]:
-    """Rewrite the README block ``name`` from its JSON through ``scripts/tables.py``.
+@functools.cache
+def tables():
+    """Return ``scripts/tables.py`` (the registry of generated README blocks), loaded once."""
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("_readme_tables", ROOT / "scripts" / "tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # (its dataclasses look their module up)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def write_block(*names: str) -> list[str]:
+    """Rewrite the README blocks ``names`` from their JSON through ``scripts/tables.py``.
 
     The registry there renders every generated block (with the stamp of the commit that
     measured it) and ``tests/test_generated_tables.py`` checks them; a benchmark's
     ``--write-readme`` only calls it. Returns the blocks that changed.
     """
-    import importlib.util
-    import sys
-
-    spec = importlib.util.spec_from_file_location("_readme_tables", ROOT / "scripts" / "tables.py")
-    tables = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = tables  # (its dataclasses look their module up)
-    spec.loader.exec_module(tables)
-    return tables.write(only=(name,))
+    return tables().write(only=names)

@@ -74,6 +74,15 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+def _stamp():
+    """``benchmarks/_stamp.py``: the commit a run measured, the README blocks' writer."""
+    if str(HERE.parents[1]) not in sys.path:
+        sys.path.insert(0, str(HERE.parents[1]))  # the repository root (benchmarks/)
+    import benchmarks._stamp
+
+    return benchmarks._stamp
+
+
 def meta(command: str | None = None) -> dict:
     """Where and when a result was measured: commit, date, machine, load, command.
 
@@ -85,11 +94,7 @@ def meta(command: str | None = None) -> dict:
     import datetime
     import platform
 
-    if str(HERE.parents[1]) not in sys.path:
-        sys.path.insert(0, str(HERE.parents[1]))  # the repository root (benchmarks/)
-    from benchmarks._stamp import commit as _commit
-
-    commit = _commit()
+    commit = _stamp().commit()
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -438,7 +443,6 @@ def publish(output: Path, results: Path = RESULTS) -> list[str]:
     Quick-mode JSONs are refused (they would replace full runs). Returns the blocks that
     changed.
     """
-    import importlib.util
     import shutil
 
     output, results = Path(output), Path(results)
@@ -451,12 +455,8 @@ def publish(output: Path, results: Path = RESULTS) -> list[str]:
     results.mkdir(parents=True, exist_ok=True)
     for path in files:
         shutil.copyfile(path, results / path.name)
-    root = HERE.parents[1]
-    spec = importlib.util.spec_from_file_location("_readme_tables", root / "scripts" / "tables.py")
-    tables = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = tables  # (dataclasses look their module up)
-    spec.loader.exec_module(tables)
-    return tables.write(only=tables.THESIS_BLOCKS)
+    stamp = _stamp()
+    return stamp.write_block(*stamp.tables().THESIS_BLOCKS)
 
 
 # ------------------------------------------------------------------ command line
