@@ -454,7 +454,8 @@ def publish(output: Path, results: Path = RESULTS) -> list[str]:
             raise SystemExit(f"{path} is a --quick run; only full runs are published")
     results.mkdir(parents=True, exist_ok=True)
     for path in files:
-        shutil.copyfile(path, results / path.name)
+        if path.resolve() != (results / path.name).resolve():  # (publishing results itself)
+            shutil.copyfile(path, results / path.name)
     stamp = _stamp()
     return stamp.write_block(*stamp.tables().THESIS_BLOCKS)
 
