@@ -52,9 +52,11 @@ def _unreachable(user: int, paths: list[Path], env: dict) -> str | None:
     temporary folder, root's home) is out of the unprivileged user's reach: the test
     cannot run there, which says nothing about the kernel cache.
     """
-    probe = "import os, sys, numpy, scipy, numba; [os.listdir(p) for p in sys.argv[1:]]"
+    # the folders first (the virtual environment's among them: an interpreter that cannot
+    # read its pyvenv.cfg starts as the base Python, without the environment's packages)
+    probe = "import os, sys; [os.listdir(p) for p in sys.argv[1:]]; import numpy, scipy, numba"
     cmd = ["setpriv", f"--reuid={user}", f"--regid={user}", "--clear-groups",
-           sys.executable, "-c", probe, *map(str, paths)]  # fmt: skip
+           sys.executable, "-c", probe, sys.prefix, *map(str, paths)]  # fmt: skip
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd="/")
     if out.returncode == 0:
         return None
