@@ -187,9 +187,10 @@ def table(d: dict) -> str:
                      f"{rng(c, 'cpu_s')} | {rng(c, scale=1e6 / c['samples'])} | - |")
     f = w.get("first_run_fresh_install")
     if f:
+        form = f" ({f['kernel_form']})" if f.get("kernel_form") else ""
         lines.append(f"| NPZ, {f['samples']} samples, first run (empty kernel cache) | 1 | "
-                     f"{f['wall_s']:.1f} | {f['cpu_s']:.1f} | compile {f['compile_s']:.1f} s "
-                     f"apart; {f['us_per_sample']:.1f} us/sample without it | - |")
+                     f"{f['wall_s']:.1f} | {f['cpu_s']:.1f} | compile{form} {f['compile_s']:.1f}"
+                     f" s apart; {f['us_per_sample']:.1f} us/sample without it | - |")
     cli = r["cli_end_to_end"]
     lines += [
         "",
@@ -204,6 +205,11 @@ def table(d: dict) -> str:
         f"sample); numpy reference {r['numpy_update']['us_per_sample_min']:.0f} "
         f"({r['ratio_numpy_over_numba_update']:.0f}x the kernel).",
     ]
+    if r.get("kernel_form"):
+        jit = r.get("numba_update_jit")
+        lines[-1] += (f" Kernel form of the warm runs: {', '.join(lo.get('kernel_forms', []))}"
+                      + (f"; the jitted form's update {jit['us_per_sample_min']:.2f} us/sample "
+                         "in the same run" if jit else "") + ".")
     if f:
         lines += ["", "First-run message on stderr: " + " / ".join(f"`{x}`" for x in f["stderr"])]
     lines.append(END)
@@ -282,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                              *ident, cpu=pinned, env_extra={"NUMBA_CACHE_DIR": str(fresh)})
             summary = json.loads((out / "summary.json").read_text())["identification"]
             first.update(samples=N_SHORT, compile_s=summary.get("compile_s"),
-                         us_per_sample=summary.get("us_per_sample"))  # fmt: skip
+                         us_per_sample=summary.get("us_per_sample"),
+                         kernel_form=summary.get("kernel_form"))  # fmt: skip
         _cli_run("pmlsm", "identify", str(paths[N_SHORT]), "--output", str(out), *ident,
                  cpu=pinned)  # the package's own cache is warm  # fmt: skip
         warm = {N_SHORT: [], N_LONG: []}
@@ -292,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                              cpu=pinned)  # fmt: skip
                 s = json.loads((out / "summary.json").read_text())["identification"]
                 r.update(us_per_sample=s.get("us_per_sample"), compile_s=s.get("compile_s"),
-                         kernel_load_s=s.get("kernel_load_s"))  # fmt: skip
+                         kernel_load_s=s.get("kernel_load_s"),
+                         kernel_form=s.get("kernel_form"))  # fmt: skip
                 warm[n].append(r)
         csv_runs = []
         for _ in range(csv_reps):
@@ -302,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         for key, rs in (("npz_long", warm[N_LONG]), ("npz_short", warm[N_SHORT])):
             st = long_ if key == "npz_long" else short
             st["kernel_load_s_median"] = statistics.median(r["kernel_load_s"] for r in rs)
+            st["kernel_forms"] = sorted({str(r["kernel_form"]) for r in rs})
             st["in_process_us_per_sample_median"] = statistics.median(r["us_per_sample"]
                                                                       for r in rs)
         for r in warm[N_LONG] + warm[N_SHORT]:
@@ -324,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
             "first_run_fresh_install": None if first is None else {
                 "samples": N_SHORT, "wall_s": first["wall_s"], "cpu_s": first["cpu_s"],
                 "compile_s": first["compile_s"], "us_per_sample": first["us_per_sample"],
+                "kernel_form": first["kernel_form"],
                 "stderr": first["stderr"].strip().splitlines()},
             "target_long_us_per_sample": TARGET, "target_short_s": TARGET_SHORT_S,
             "meets_target_long": long_["us_per_sample_whole_median"] <= TARGET,
@@ -385,6 +395,19 @@ def main(argv: list[str] | None = None) -> int:
     for name, every in (("numba_update", 0), ("numba_records_every_50", 50),
                         ("numba_posterior_every_sample", 1)):  # fmt: skip
         results[name] = _kernel_stats([timed(every) for _ in range(repeat)], N_LONG)
+    from bingham_bayes.pmlsm import _kernel, _kernel_aot, _kernel_cache
+
+    aot = _kernel_aot.load()
+    results["kernel_form"] = "ahead-of-time" if aot is not None else "just-in-time"
+    if aot is not None:  # the same update with numba's jitted kernel, for comparison
+        real = _kernel_cache.functions
+        _kernel_cache.functions = lambda: (_kernel.run_block, _kernel.finish_block)
+        try:
+            fresh("numba").run(sig[:100], record_every=0)  # its cache load
+            results["numba_update_jit"] = _kernel_stats([timed(0) for _ in range(repeat)],
+                                                        N_LONG)  # fmt: skip
+        finally:
+            _kernel_cache.functions = real
 
     sub = sig[:n_np]
     np_times = []

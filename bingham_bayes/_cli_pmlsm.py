@@ -461,8 +461,9 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         "form": form, "forgetting": forgetting, "wall_s": ident.wall_s,
         "us_per_sample": 1e6 * ident.wall_s / max(len(rec_id), 1),
         # apart from wall_s: compiling the kernel (first run of an installation) or
-        # importing numba and loading the compiled kernel from the disk cache
+        # loading the compiled kernel (ahead of time; just in time: numba and its cache)
         "compile_s": ident.kernel.compile_s, "kernel_load_s": ident.kernel.load_s,
+        "kernel_form": ident.kernel.form,
         "algorithm": "PMLSM-RGTLS (thesis Alg. 6, corrected): exact B-GTLS MAP of each "
                      "equation's accumulated statistics, lag-aware sandwich covariance",
         "surrogates_used": {"equation_1": q1 is not None, "equation_2": q2 is not None},

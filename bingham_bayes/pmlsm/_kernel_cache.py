@@ -1,17 +1,29 @@
 """Compile or load the compiled PMLSM-RGTLS kernel before the timed work starts.
 
-The numba kernel (:mod:`._kernel`) is compiled on its first use in an installation and
-its machine code cached on disk (next to the package, or in numba's user cache folder
-for a read-only installation); later runs load it in well under a second. The first
-compilation takes tens of seconds (24 s on an idle core of the benchmark machine, up to
-two minutes when it is shared; ``python benchmarks/bench_pmlsm.py`` reports it), which
-a user would otherwise see as a progress bar stuck at 0 %.
+The kernel (:mod:`._kernel`, numba) comes in two forms that compute the same numbers bit
+for bit:
 
-:func:`prepare` tells the two apart before any work, says so on a stream when it is
-going to compile, and runs the kernel once on a few synthetic samples so that the
-compilation (or the cache load) happens there, timed, and not inside an
-identification's clock. ``python -m bingham_bayes.pmlsm._kernel_cache`` does it from a
-shell (the demo script's set-up).
+- **ahead of time** (:mod:`._kernel_aot`): an extension module compiled once per
+  installation for this machine's CPU with ``numba.pycc``. A process loads it in about a
+  millisecond, without importing numba. Used whenever it is built (Linux with a C
+  compiler);
+- **just in time**: numba compiles the kernel on its first use and caches the machine
+  code on disk (next to the package, or in numba's user cache folder for a read-only
+  installation); later processes import numba and load it, about a quarter of a second.
+  Used where the ahead-of-time module cannot be built.
+
+The first compilation takes seconds to tens of seconds (about 10 s ahead of time and 25 s
+just in time on an idle core of the benchmark machine, several times that when it is
+shared; ``python benchmarks/bench_pmlsm.py`` reports it), which a user would otherwise
+see as a progress bar stuck at 0 %.
+
+:func:`prepare` tells the cases apart before any work, says so on a stream when it is
+going to compile, builds the ahead-of-time module (or, where it cannot be built, runs the
+jitted kernel once on a few synthetic samples so that its compilation or cache load
+happens there), timed, and not inside an identification's clock. ``python -m
+bingham_bayes.pmlsm._kernel_cache`` does it from a shell (the demo script's set-up).
+:func:`functions` is what the estimator calls: the ahead-of-time entry points when they
+are built, else the jitted ones.
 """
 
 from __future__ import annotations
@@ -21,10 +33,21 @@ import time
 from dataclasses import dataclass
 from typing import TextIO
 
-__all__ = ["KernelSetup", "is_cached", "prepare"]
+__all__ = ["KernelSetup", "is_cached", "prepare", "functions", "STATUS_MESSAGES"]
 
 #: What the first compilation costs, as the message states it (measured range).
-COMPILE_ESTIMATE = "about 20-80 s"
+COMPILE_ESTIMATE = "about 10-60 s"
+
+#: Status codes of the kernel's ``run_block`` (0 = success).
+STATUS_MESSAGES = {
+    1: "the information matrix overflowed",
+    2: "the information matrix lost positive definiteness (no excitation with a forgotten "
+    "prior?)",
+    3: "P = R^-1 overflowed",
+    4: "the iterate has a zero last entry (no theta)",
+    5: "the new estimate is not finite",
+    6: "the Laplace precision is not finite",
+}
 
 
 @dataclass(frozen=True)
@@ -37,11 +60,15 @@ class KernelSetup:
         True if it was compiled in this process (no usable disk cache), False if its
         machine code was loaded from the cache.
     seconds : float
-        Wall time of the set-up: importing numba and compiling or loading the kernel.
+        Wall time of the set-up: compiling or loading the kernel (with numba's import
+        for the just-in-time form).
+    form : {"ahead-of-time", "just-in-time"}
+        Which form the estimator uses.
     """
 
     compiled: bool
     seconds: float
+    form: str = "just-in-time"
 
     @property
     def compile_s(self) -> float:
@@ -66,18 +93,39 @@ def _has_cache(dispatcher) -> bool:
     return any(isinstance(key, tuple) and len(key) >= 2 and key[1] == magic for key in index)
 
 
+def _jit_cached() -> bool:
+    """Return True if both jitted entry points load from numba's disk cache."""
+    from . import _kernel
+
+    return all(_has_cache(f) for f in (_kernel.run_block, _kernel.finish_block))
+
+
 def is_cached() -> bool:
-    """Return True if both entry points of the kernel load from the disk cache.
+    """Return True if the kernel is ready without a compilation.
 
     Returns
     -------
     bool
-        False when the next use compiles (a fresh installation, another CPU, a changed
-        kernel source, or numba's cache layout not recognised).
+        True when the ahead-of-time module is built for this machine, or when it cannot
+        be built here and the jitted kernel is in numba's disk cache. False when the next
+        :func:`prepare` compiles (a fresh installation, another CPU, a changed kernel
+        source, or numba's cache layout not recognised).
     """
-    from . import _kernel
+    from . import _kernel_aot
 
-    return all(_has_cache(f) for f in (_kernel.run_block, _kernel.finish_block))
+    if _kernel_aot.load() is not None:
+        return True
+    return _kernel_aot.unavailable() is not None and _jit_cached()
+
+
+def functions():
+    """``(run_block, finish_block)``: ahead of time when built, else jitted (imports numba)."""
+    from . import _kernel_aot
+
+    mod = _kernel_aot.load()
+    if mod is None:
+        from . import _kernel as mod
+    return mod.run_block, mod.finish_block
 
 
 def _run_once() -> None:
@@ -112,21 +160,31 @@ def prepare(*, announce: TextIO | None = None, prog: str = "bingham-bayes") -> K
     KernelSetup
         Whether it compiled and how long the set-up took.
     """
+    from . import _kernel_aot
+
     t0 = time.perf_counter()
-    cached = is_cached()
+    if _kernel_aot.load() is not None:
+        return KernelSetup(compiled=False, seconds=time.perf_counter() - t0,
+                           form="ahead-of-time")  # fmt: skip
+    aot_possible = _kernel_aot.unavailable() is None
+    cached = not aot_possible and _jit_cached()
     if not cached and announce is not None:
         print(f"{prog}: compiling the motor identification kernel (once per installation, "
               f"{COMPILE_ESTIMATE}; later runs load it from the cache) ...",
               file=announce, flush=True)  # fmt: skip
-    _run_once()
+    form = "just-in-time"
+    if aot_possible and _kernel_aot.build() is not None:
+        form = "ahead-of-time"
+    else:
+        _run_once()
     seconds = time.perf_counter() - t0
     if not cached and announce is not None:
         print(f"{prog}: kernel compiled in {seconds:.0f} s", file=announce, flush=True)
-    return KernelSetup(compiled=not cached, seconds=seconds)
+    return KernelSetup(compiled=not cached, seconds=seconds, form=form)
 
 
 if __name__ == "__main__":
     setup = prepare(announce=sys.stdout)
     if not setup.compiled:
-        print(f"the motor identification kernel is compiled (loaded from the cache in "
-              f"{setup.seconds:.2f} s)")  # fmt: skip
+        print(f"the motor identification kernel is compiled ({setup.form}; loaded from "
+              f"the cache in {setup.seconds:.2f} s)")  # fmt: skip

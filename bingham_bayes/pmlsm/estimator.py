@@ -689,16 +689,19 @@ class PMLSMRGTLS:
 
     # ------------------------------------------------------------------ compiled
     def _run_numba(self, sig: np.ndarray, record_every: int) -> Trajectory:
-        try:
-            from . import _kernel
+        from ._kernel_cache import STATUS_MESSAGES, functions
+
+        try:  # ahead of time when built (no numba import), else numba's jit
+            run_block, finish_block = functions()
         except ImportError as exc:  # numba missing
             raise ImportError(
                 f"backend='numba' needs numba ({exc}); install it or pass backend='numpy'"
             ) from exc
 
         s1, s2 = self._eq1.state_dict(), self._eq2.state_dict()
-        a1 = {k: np.array(s1[k]) for k in ("theta", "Sigma", "P", "R", "Rp", "precision")}
-        a2 = {k: np.array(s2[k]) for k in ("theta", "Sigma", "P", "R", "Rp", "precision")}
+        keys = ("theta", "Sigma", "P", "R", "Rp", "precision")
+        a1 = {k: np.array(s1[k], dtype=np.float64, order="C") for k in keys}
+        a2 = {k: np.array(s2[k], dtype=np.float64, order="C") for k in keys}
         counts = np.array([self._n, self._n_rows, self._n_skipped, s1["n_resync"],
                            s2["n_resync"]], dtype=np.int64)  # fmt: skip
         prev = self._prev.copy()
@@ -712,21 +715,25 @@ class PMLSMRGTLS:
         K = sig.shape[0]
         R = 0 if record_every <= 0 else (self._n + K) // record_every - self._n // record_every
         out = [np.empty(R, dtype=np.int64), *(np.empty((R, w)) for w in (4, 4, 3, 3, 4, 4, 4, 4))]
-        status, idx, n_rec = _kernel.run_block(
-            sig, prev, has_prev, self._T_s, math.pi / self._pole_pitch, self._form == "midpoint",
-            s1["forgetting"], s1["forget_prior"],
+        # the ahead-of-time entry points take C-contiguous float64 arrays as they are (they
+        # do not check the layout): every array here is C-contiguous (``sig`` by ``_run``)
+        factor = np.array(self._factor, dtype=np.float64, order="C")
+        pp, pe = np.array(pp, dtype=np.float64, order="C"), np.array(pe, dtype=np.float64)
+        status, idx, n_rec = run_block(
+            sig, prev, has_prev, float(self._T_s), math.pi / self._pole_pitch,
+            self._form == "midpoint", float(s1["forgetting"]), bool(s1["forget_prior"]),
             a1["theta"], a1["Sigma"], a1["P"], a1["R"], a1["Rp"],
             a2["theta"], a2["Sigma"], a2["P"], a2["R"], a2["Rp"],
-            M, pending, V, prev_xc, self._factor, counts, pp, pe, hp, int(record_every), *out,
+            M, pending, V, prev_xc, factor, counts, pp, pe, hp, int(record_every), *out,
         )  # fmt: skip
         if status == 0:
-            status = _kernel.finish_block(a1["theta"], a1["Sigma"], a1["R"], a1["precision"],
-                                          a2["theta"], a2["Sigma"], a2["R"], a2["precision"],
-                                          M, V)  # fmt: skip
+            status = finish_block(a1["theta"], a1["Sigma"], a1["R"], a1["precision"],
+                                  a2["theta"], a2["Sigma"], a2["R"], a2["precision"],
+                                  M, V)  # fmt: skip
             idx = K - 1
         if status != 0:
             raise FloatingPointError(
-                f"sample {self._n + int(idx)}: {_kernel.STATUS_MESSAGES[int(status)]}; "
+                f"sample {self._n + int(idx)}: {STATUS_MESSAGES[int(status)]}; "
                 "the state is unchanged"
             )
         rows = int(counts[1]) - self._n_rows

@@ -54,6 +54,10 @@ def test_first_run_announces_the_compilation_and_times_it_apart(tmp_path):
     second, s2 = _identify(record, tmp_path / "out2", env)
     assert "compiling" not in second.stderr
     assert s2["compile_s"] == 0 and s2["kernel_load_s"] > 0
+    # where a C compiler is found the kernel is built ahead of time, else jitted; the
+    # second run loads what the first made
+    assert s1["kernel_form"] in ("ahead-of-time", "just-in-time")
+    assert s2["kernel_form"] == s1["kernel_form"]
 
 
 def test_prepare_reports_a_cache_load_without_a_message():
