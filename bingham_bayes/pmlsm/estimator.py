@@ -41,10 +41,12 @@ This estimator therefore reports, at every sample and after any block:
 The score covariance :math:`J` is streamed exactly in :math:`O(1)` memory by the delta
 method (:mod:`.sandwich`, with the measured calibration: sd / rms error 0.93-1.2 at
 1/1000 to 1 of the eq. 7.25 noise). The state adds two 25 x 25 matrices; the compiled
-kernel absorbs a sample in about 1.2 us (0.7 us without these statistics) and forms the
-two posteriors in about 8 us, i.e. 1.4 us per sample when they are recorded every 50
-samples; ``bingham-bayes pmlsm identify`` runs at 1.9 us per sample end to end
-(``benchmarks/bench_pmlsm.py``, one shared core).
+kernel absorbs a sample in about 0.7 us with these statistics and forms the two
+posteriors in about 8 us, i.e. 0.9 us per sample when they are recorded every 50
+samples; a whole ``bingham-bayes pmlsm identify --no-plots --no-validate`` run of the
+thesis's 303,173 samples takes 0.53 s (1.75 us per sample, start-up included), of 3,000
+samples 0.21 s (``benchmarks/bench_pmlsm.py``, one shared core, the kernel compiled
+ahead of time).
 
 Forgetting
 ----------
@@ -75,8 +77,10 @@ Streaming and batch
 :func:`~bingham_bayes.pmlsm.identify.identify` runs it over a whole record. Two
 interchangeable backends: ``"numpy"`` (the reference: two
 :class:`~bingham_bayes.recursive.BRGTLS` objects and :mod:`.sandwich`) and ``"numba"``
-(:mod:`._kernel`, the same arithmetic compiled and imported on first use; the tests
-check they agree to round-off).
+(:mod:`._kernel`, the same arithmetic compiled and imported on first use -- ahead of time
+into an extension module where it can be built, :mod:`._kernel_aot`, else by numba's
+jit; the tests check the numpy and compiled backends agree to round-off, and the two
+compiled forms bit for bit).
 """
 
 from __future__ import annotations
