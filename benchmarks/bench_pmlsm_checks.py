@@ -96,6 +96,7 @@ def main() -> None:
         pvals = {"residual_eq1": [], "residual_eq2": [], "equations_agree": [],
                  "prior_distance": []}  # fmt: skip
         cover = []
+        bands = []  # validation: [MSE, band low, band high] / floor
         t_checks = []
         rng = np.random.default_rng(12345)
         for k in range(args.records):
@@ -103,10 +104,14 @@ def main() -> None:
             rid, rval = rec.slice(0, n_id), rec.slice(n_id, None)
             res = pmlsm.identify(rid, record_every=0, allow_inconsistent=True)
             found = list(res.checks)
-            val = pmlsm.validate(res.posterior.mean, rval, skip=100) if np.all(
-                res.posterior.mean[:2] > 0) else None  # fmt: skip
+            val = band = None
+            if np.all(res.posterior.mean[:2] > 0):
+                val = pmlsm.validate(res.posterior.mean, rval, skip=100)
+                band = pmlsm.validate.validation_band(res, rval, skip=100)
+                bands.append([val.mse / band.floor, band.note[0] / band.floor,
+                              band.note[1] / band.floor])  # fmt: skip
             found.append(ck.check_validation(None if val is None else val.mse, rec.noise_cov,
-                                             samples=len(rval) - 100))  # fmt: skip
+                                             samples=len(rval) - 100, band=band))  # fmt: skip
             sd_p = 0.2 * theta
             mu_p = theta + sd_p * rng.standard_normal(4)
             prior = Normal(mu_p, np.diag(sd_p**2))
@@ -160,9 +165,17 @@ def main() -> None:
                             "se_0.01": float(np.sqrt(0.01 * 0.99 / ps.size)),
                             "ks_uniform_p": float(stats.kstest(ps, "uniform").pvalue)}
         cv = np.array(cover)
+        bd = np.array(bands).reshape(-1, 3)
+        up = np.isfinite(bd[:, 2])
+        vband = {"records": int(bd.shape[0]), "upper_end_finite": int(up.sum()),
+                 "mse_over_floor_min_max": [float(bd[:, 0].min()), float(bd[:, 0].max())],
+                 "low_median": float(np.median(bd[:, 1])),
+                 "high_median_where_finite": float(np.median(bd[up, 2])) if up.any() else None,
+                 "high_range_where_finite": ([float(bd[up, 2].min()), float(bd[up, 2].max())]
+                                             if up.any() else None)}  # fmt: skip
         cell = {"noise_scale": noise, "records": args.records, "samples": args.samples,
                 "identification_samples": n_id, "checks": per, "p_values": pv,
-                "coverage95": cv.mean(axis=0).tolist(),
+                "coverage95": cv.mean(axis=0).tolist(), "validation_band": vband,
                 "wall_s_identify_with_without_checks": np.mean(t_checks, axis=0).tolist()}
         cells.append(cell)
         print(f"noise {noise:g}: " + ", ".join(
@@ -171,6 +184,7 @@ def main() -> None:
             f"{n} <0.05 {v['below_0.05']:.3f} (SE {v['se_0.05']:.3f}) <0.01 "
             f"{v['below_0.01']:.3f} (SE {v['se_0.01']:.3f}) "
             f"KS {v['ks_uniform_p']:.2g}" for n, v in pv.items()))  # fmt: skip
+        print(f"   validation band: {vband}")
         print(f"   coverage {np.round(cv.mean(axis=0), 3).tolist()}, identify with / without "
               f"checks {np.round(np.mean(t_checks, axis=0), 3).tolist()} s")
     scale_out = {}
@@ -233,6 +247,21 @@ def table(res: dict) -> str:
     if "se_0.05" in v0:
         lines += ["", f"Binomial SE of the fractions under a calibrated null ({v0['n']} "
                   f"records): {v0['se_0.05']:.3f} (< 0.05), {v0['se_0.01']:.3f} (< 0.01)."]
+    if all("validation_band" in c for c in cells):
+        lines += ["", "| validation band (MSE / floor) | " + " | ".join(
+            f"noise {c['noise_scale']:g}" for c in cells) + " |", "|---|" + "---|" * len(cells)]
+        rows = {"records with a finite upper end": lambda b: (
+                    f"{b['upper_end_finite']}/{b['records']}"),
+                "MSE / floor, min-max": lambda b: "{:.3f}-{:.3f}".format(
+                    *b["mse_over_floor_min_max"]),
+                "lower end, median": lambda b: f"{b['low_median']:.3f}",
+                "upper end where finite, median (range)": lambda b: (
+                    "-" if b["high_median_where_finite"] is None else
+                    f"{b['high_median_where_finite']:.3f} ({b['high_range_where_finite'][0]:.2f}"
+                    f"-{b['high_range_where_finite'][1]:.3g})")}  # fmt: skip
+        for label, fmt in rows.items():
+            lines.append(f"| {label} | " + " | ".join(fmt(c["validation_band"]) for c in cells)
+                         + " |")
     ns = res.get("noise_scale", {})
     if ns:
         lines += ["", "| noise covariance given | records | flagged without the option | "

@@ -492,9 +492,20 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
                 val["notes"][key] = why
             if key == "mse_map":
                 v_map = vr
+        band = None
+        if v_map is not None:
+            from .pmlsm.validate import validation_band
+
+            band = validation_band(res, rec_val, skip=skip)
+            def fin(xs):  # JSON has no infinity: an unbounded end is null
+                return [x if np.isfinite(x) else None for x in xs]
+
+            val["band"] = {"note": fin(band.note), "error": fin(band.error),
+                           "floor_mean": band.floor_mean, "floor_sd": band.floor_sd,
+                           "replicates": band.replicates}  # fmt: skip
         out["validation"] = val
         checks.append(pmchecks.check_validation(
-            val["mse_map"], rec.noise_cov, samples=len(rec_val) - skip))  # fmt: skip
+            val["mse_map"], rec.noise_cov, samples=len(rec_val) - skip, band=band))  # fmt: skip
     else:
         out["validation"] = None
     out["checks"] = [c.to_json() for c in checks]

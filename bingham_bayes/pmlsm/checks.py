@@ -98,9 +98,14 @@ The checks
     note, never a refusal: the prior is the user's choice, and the distance rests on the
     data's normal approximation, too narrow on weak records.
 ``validation``
-    The validation MSE (eq. 7.30) against the level the noise model predicts,
-    :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2`: from 1/2 to 3 times it (the MAP's own error
-    adds to the floor; an error beyond a factor 10).
+    The validation MSE (eq. 7.30) against the range the noise model allows it
+    (:func:`~bingham_bayes.pmlsm.validate.validation_band`): the floor, the MSE at the
+    true parameters (:math:`\sigma_{i_d}^2 + \sigma_{i_q}^2` and the voltage and position
+    noise carried through the simulation), within its sampling spread at the note's
+    level, plus the most the MAP's error adds while every parameter stays within its
+    short-record-safe interval; an error at :data:`P_ERROR`. Where the record does not
+    bound every parameter at that level (long records at the full noise often do not)
+    only the lower end is a test.
 
 Measured false-note rates (``python benchmarks/bench_pmlsm_checks.py --records 300
 --scale-records 200``: 300 clean Tab. 7.1 records of 20,000 samples per noise level, each
@@ -811,8 +816,8 @@ def _fit_correction(H: np.ndarray, J: np.ndarray, theta: np.ndarray, Sigma: np.n
         return 0.0
 
 
-def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int) -> Check:
-    """Check the validation MSE (eq. 7.30) against the noise floor ``sigma_id^2 + sigma_iq^2``.
+def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int, band=None) -> Check:
+    r"""Check the validation MSE (eq. 7.30) against the range the noise model allows.
 
     Parameters
     ----------
@@ -822,32 +827,46 @@ def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int) -> Chec
         Noise covariance of one sample.
     samples : int
         Validation samples scored.
+    band : ValidationBand
+        The range (:func:`~bingham_bayes.pmlsm.validate.validation_band`: the noise
+        floor's spread plus the most the MAP's error can add); ``None`` skips the check.
 
     Returns
     -------
     Check
-        ``validation``: a note if the MSE is outside [1/2, 3] times the floor.
+        ``validation``: a note outside the band's ``note`` range, an error outside its
+        ``error`` range; ``measured`` is the MSE over the floor
+        :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2` (of the band's noise covariance: times
+        the estimated noise scale where it was estimated).
     """
     S = np.asarray(noise_cov, dtype=float)
-    floor = float(S[0, 0] + S[1, 1])
-    exp = f"MSE in [0.5, 3] x the current noise floor {floor:.4g} A^2"
-    if mse is None or not math.isfinite(mse) or floor <= 0:
+    floor = float(S[0, 0] + S[1, 1]) if band is None else band.floor
+    if mse is None or not math.isfinite(mse) or floor <= 0 or band is None:
+        exp = f"MSE near the current noise floor {floor:.4g} A^2"
         return Check("validation", "skipped", None, exp, None, "not validated")
+    lo, hi = (x / floor for x in band.note)
+    top = "no upper end (the record does not bound every parameter)" if not math.isfinite(
+        hi) else f"{hi:.3g}"  # fmt: skip
+    exp = (f"MSE in [{lo:.3g}, {top}] x the current noise floor {floor:.4g} A^2 (its "
+           f"spread, and the most the MAP's error adds within its short-record-safe "
+           f"intervals; level {P_NOTE:g})")  # fmt: skip
     r = mse / floor
-    if 0.5 <= r <= 3.0:
+    if band.note[0] <= mse <= band.note[1]:
         return _ok("validation", r, exp)
-    if r > 3.0:
+    if mse > band.note[1]:
         what = (f"the currents simulated with the MAP miss the held-out currents by {r:.3g} "
-                f"times the current noise ({mse:.4g} A^2 on {samples} samples)")
+                f"times the current noise ({mse:.4g} A^2 on {samples} samples), more than "
+                f"the noise and the MAP's error allow ({hi:.3g} times)")  # fmt: skip
         cause = ("the model does not fit the held-out data: wrong parameters (T_s, pole "
                  "pitch or a channel in the wrong unit), a current noise covariance too small, "
                  "or a motor that changed between the two parts of the record")
     else:
         what = (f"the held-out currents are fitted {1 / r:.3g} times better than the current "
-                f"noise allows ({mse:.4g} A^2 against {floor:.4g})")
+                f"noise allows ({mse:.4g} A^2 against a floor of {band.floor_mean:.4g} +- "
+                f"{band.floor_sd:.2g})")  # fmt: skip
         cause = "the current noise covariance is too large (or the currents in a smaller unit)"
     msg = f"validation: {what}; likely cause: {cause}"
-    sev = "error" if (r > FACTOR_ERROR or r < 1 / FACTOR_ERROR) else "note"
+    sev = "note" if band.error[0] <= mse <= band.error[1] else "error"
     return Check("validation", sev, r, exp, None, msg)
 
 

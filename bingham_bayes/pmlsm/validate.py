@@ -14,6 +14,10 @@ r"""Validation on held-out data (section 7.5): ATO speed, current simulation, MS
   about 0.32 A^2 each) are only possible for the mean; the default here is the mean,
   ``reduction="sum"`` gives the printed formula.
 - :func:`validate` -- all three on a record.
+- :func:`validation_band` -- the range the noise model allows the validation MSE of an
+  identified model: the noise floor with its sampling spread, plus the most the MAP's
+  error can add while each parameter stays within its short-record-safe interval (see
+  there; the ``validation`` check of :mod:`.checks`).
 
 Speed and position share the record's unit (mm and mm/s, or rad and rad/s); ``pole_pitch``
 is in the unit of the position.
@@ -41,6 +45,8 @@ __all__ = [
     "validation_mse",
     "validate",
     "ValidationResult",
+    "validation_band",
+    "ValidationBand",
 ]
 
 #: Tuning parameter of the angle-tracking observer in section 7.5 [1/s].
@@ -150,7 +156,8 @@ def _zoh_steps(
     ``b = [u_d/L_d, (u_q - Psi w)/L_q]``. Writing ``A = s I + N`` (``s = tr A / 2``,
     ``N^2 = delta I``, ``delta = -det N``): ``e^{AT} = e^{sT}(cosh(qT) I +
     sinh(qT)/q N)`` with ``q = sqrt(delta)`` (complex when ``delta < 0``), and
-    ``Gamma = A^{-1}(e^{AT} - I) b`` (``det A = R^2/(L_d L_q) + w^2 > 0``).
+    ``Gamma = A^{-1}(e^{AT} - I) b`` (``det A = R^2/(L_d L_q) + w^2 > 0``). The
+    parameters broadcast against ``w``, ``ud``, ``uq`` (a leading axis of replicates).
     """
     a00, a11 = -R / L_d, -R / L_q
     a01, a10 = L_q * w / L_d, -L_d * w / L_q
@@ -163,17 +170,18 @@ def _zoh_steps(
     ch = np.cosh(qT).real
     sh = np.where(small, T_s * (1.0 + qT * qT / 6.0), np.sinh(qT) / safe).real
     es = np.exp(s * T_s)
-    phi = np.empty(w.shape + (2, 2))
-    phi[:, 0, 0] = es * (ch + sh * h)
-    phi[:, 1, 1] = es * (ch - sh * h)
-    phi[:, 0, 1] = es * sh * a01
-    phi[:, 1, 0] = es * sh * a10
+    shape = np.broadcast_shapes(np.shape(w), np.shape(ud), np.shape(L_d))
+    phi = np.empty(shape + (2, 2))
+    phi[..., 0, 0] = es * (ch + sh * h)
+    phi[..., 1, 1] = es * (ch - sh * h)
+    phi[..., 0, 1] = es * sh * a01
+    phi[..., 1, 0] = es * sh * a10
     b0, b1 = ud / L_d, (uq - psi * w) / L_q
     det = a00 * a11 - a01 * a10
-    m00, m01 = phi[:, 0, 0] - 1.0, phi[:, 0, 1]
-    m10, m11 = phi[:, 1, 0], phi[:, 1, 1] - 1.0
+    m00, m01 = phi[..., 0, 0] - 1.0, phi[..., 0, 1]
+    m10, m11 = phi[..., 1, 0], phi[..., 1, 1] - 1.0
     y0, y1 = m00 * b0 + m01 * b1, m10 * b0 + m11 * b1  # (e^{AT} - I) b
-    gam = np.stack([(a11 * y0 - a01 * y1) / det, (-a10 * y0 + a00 * y1) / det], axis=1)
+    gam = np.stack([(a11 * y0 - a01 * y1) / det, (-a10 * y0 + a00 * y1) / det], axis=-1)
     return phi, gam
 
 
@@ -270,6 +278,32 @@ def simulate_currents(
     else:
         raise ValueError(f"`method` must be 'zoh' or 'solve_ivp'; got {method!r}")
     return out[:, 0], out[:, 1]
+
+
+def _simulate_batch(theta: np.ndarray, ud: np.ndarray, uq: np.ndarray, v: np.ndarray, *,
+                    T_s: float, pole_pitch: float, i0: np.ndarray) -> np.ndarray:
+    """:func:`simulate_currents` (``"zoh"``) for ``R`` replicates at once: (2, R, N).
+
+    ``theta`` (R, 4) or (4,); ``ud``, ``uq``, ``v`` (R, N); ``i0`` (2, R). The loop runs
+    over the samples with the replicates as vectors (the same arithmetic per replicate).
+    """
+    R, n = ud.shape
+    th = np.broadcast_to(np.asarray(theta, dtype=float), (R, 4))
+    L_d, L_q, Rs, psi = (th[:, j : j + 1] for j in range(4))
+    k_e = math.pi / pole_pitch
+    phi, gam = _zoh_steps(L_d, L_q, Rs, psi, k_e * 0.5 * (v[:, :-1] + v[:, 1:]), ud[:, :-1],
+                          uq[:, :-1], T_s)  # fmt: skip
+    p00, p01 = np.ascontiguousarray(phi[..., 0, 0].T), np.ascontiguousarray(phi[..., 0, 1].T)
+    p10, p11 = np.ascontiguousarray(phi[..., 1, 0].T), np.ascontiguousarray(phi[..., 1, 1].T)
+    g0, g1 = np.ascontiguousarray(gam[..., 0].T), np.ascontiguousarray(gam[..., 1].T)
+    out = np.empty((2, n, R))
+    a, b = np.array(i0[0], dtype=float), np.array(i0[1], dtype=float)
+    out[0, 0], out[1, 0] = a, b
+    for k in range(n - 1):
+        a, b = p00[k] * a + p01[k] * b + g0[k], p10[k] * a + p11[k] * b + g1[k]
+        out[0, k + 1] = a
+        out[1, k + 1] = b
+    return out.transpose(0, 2, 1)
 
 
 def validation_mse(
@@ -435,6 +469,196 @@ def validate(
     s = slice(int(skip), None)
     mse = validation_mse(record.i_d[s], record.i_q[s], i_d_hat[s], i_q_hat[s])
     return ValidationResult(mse=mse, i_d_hat=i_d_hat, i_q_hat=i_q_hat, speed=np.asarray(v))
+
+
+@dataclass(frozen=True)
+class ValidationBand:
+    r"""Where the validation MSE of an identified model may fall if the noise model is right.
+
+    All values in A^2 (the unit of the MSE).
+
+    Attributes
+    ----------
+    floor : float
+        :math:`\sigma_{i_d}^2 + \sigma_{i_q}^2` of the noise covariance.
+    floor_mean, floor_sd : float
+        Mean and standard deviation of the MSE at the true parameters (the current noise
+        and the voltage and position noise carried through the simulation), by Monte
+        Carlo.
+    excess_note, excess_error : float
+        The most the MAP's error can add (``inf`` where the record does not bound every
+        parameter at that level).
+    note, error : tuple of float
+        ``(low, high)`` outside which the check fails with a note (``alpha`` = 1e-3) or
+        an error (1e-6).
+    replicates : int
+        Monte Carlo replicates of the floor.
+    noise_scale : float
+        Factor on the record's noise covariance (1, or the pooled estimate of the two
+        equations' scales when ``result`` estimated them).
+    """
+
+    floor: float
+    floor_mean: float
+    floor_sd: float
+    excess_note: float
+    excess_error: float
+    note: tuple[float, float]
+    error: tuple[float, float]
+    replicates: int
+    noise_scale: float = 1.0
+
+
+def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
+                    replicates: int = 128, P: float = ATO_P, rng=0,
+                    alpha: tuple[float, float] = (1e-3, 1e-6)) -> ValidationBand:  # fmt: skip
+    r"""Return the range the noise model allows the validation MSE of ``result``'s MAP.
+
+    The held-out currents are missed by the simulation at the MAP :math:`\hat\theta` for
+    two reasons: the noise, and the MAP's error :math:`\delta = \hat\theta - \theta`.
+    Linearised in :math:`\delta`, the MSE is the floor (the MSE at the true parameters)
+    plus :math:`\delta^T A \delta`, :math:`A = G^T G / n` with :math:`G` the derivative
+    of the simulated currents with respect to :math:`\theta` (central differences).
+
+    - The floor's distribution is simulated: ``replicates`` noise draws of the noise
+      covariance on the held-out voltages, position and the currents simulated at
+      :math:`\hat\theta` (the ATO speed of the noisy position as in :func:`validate`),
+      each scored as :func:`validate` scores; its mean :math:`\mu` and sd :math:`s`
+      (a mean of about :math:`10^4` squares: normal to well beyond the levels used).
+    - The MAP's error: with probability at least :math:`1 - \alpha` every parameter
+      lies in its short-record-safe interval at level :math:`1 - \alpha/4`
+      (:func:`~bingham_bayes.pmlsm.profile.profile_intervals`, Bonferroni over the
+      four), and then :math:`\delta^T A \delta` is at most its largest value at the
+      box's 16 corners (a convex quadratic's maximum over a box).
+
+    So the MSE lies in :math:`[\mu - z s,\ \mu + z s + \max_\text{box}
+    \delta^T A \delta]`, :math:`z = \Phi^{-1}(1 - \alpha/2)`, with probability at least
+    about :math:`1 - 2\alpha` (the cross term of noise and error, and the excess's own
+    lower bound 0, are neglected: both are far inside the band's margins). The upper end
+    is infinite where a parameter's interval is unbounded (a record too short or noisy to
+    bound it at that level): then only the lower end is a test.
+
+    Where ``result`` estimated the noise scale (``noise_scale="estimate"``: the noise
+    covariance known up to a factor), the record's noise covariance is taken times the
+    two equations' scales pooled by their degrees of freedom, :math:`\hat c = \sum_j
+    \nu_j \hat c_j / \sum_j \nu_j`, and the floor's sd includes that estimate's,
+    :math:`\hat c \sqrt{2 / \sum_j \nu_j}` relative.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+        The identification (its online MAP and intervals).
+    record : MeasurementRecord
+        Held-out measurements (with the noise covariance).
+    skip : int, optional
+        Leading samples excluded, as in :func:`validate`.
+    replicates : int, optional
+        Monte Carlo replicates of the floor (128: its sd to about 6 %).
+    P : float, optional
+        ATO parameter.
+    rng : int or numpy.random.Generator, optional
+        Seed of the floor's replicates (fixed by default: the band is reproducible).
+    alpha : tuple of float, optional
+        Levels of the note and of the error.
+
+    Returns
+    -------
+    ValidationBand
+
+    Examples
+    --------
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> u = pmlsm.prgs(4000, T_s=T_s, T_u=17.24e-3, rng=0)
+    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> res = pmlsm.identify(rec.slice(0, 2800), record_every=0)
+    >>> val = rec.slice(2800, None)
+    >>> band = pmlsm.validate.validation_band(res, val, skip=100)
+    >>> mse = pmlsm.validate(res.posterior.mean, val, skip=100).mse
+    >>> bool(band.note[0] <= mse <= band.note[1])
+    True
+    """
+    from .profile import profile_intervals
+
+    if not isinstance(record, MeasurementRecord):
+        raise ValueError(f"`record` must be a MeasurementRecord; got {type(record).__name__}")
+    if record.pole_pitch is None:
+        raise ValueError("`record` needs a pole pitch")
+    n = len(record)
+    if isinstance(skip, bool) or int(skip) != skip or not 0 <= int(skip) < n - 1:
+        raise ValueError(f"`skip` must be an integer in [0, {n - 1}); got {skip!r}")
+    if isinstance(replicates, bool) or int(replicates) != replicates or replicates < 8:
+        raise ValueError(f"`replicates` must be an integer of at least 8; got {replicates!r}")
+    gen = _validate.as_rng(rng)
+    th = _as_theta(result.posterior.mean)
+    T, pitch = record.T_s, record.pole_pitch
+    S = np.asarray(record.noise_cov, dtype=float)
+    scale, scale_rel_sd = 1.0, 0.0
+    ns = getattr(result, "noise_scale", None)
+    if ns:
+        nus = np.array([float(ns[k]["dof"]) for k in ("eq1", "eq2")])
+        cs = np.array([float(ns[k]["scale"]) for k in ("eq1", "eq2")])
+        scale, scale_rel_sd = float(nus @ cs / nus.sum()), math.sqrt(2.0 / nus.sum())
+        S = scale * S
+    floor = float(S[0, 0] + S[1, 1])
+    s = slice(int(skip), None)
+    v0 = ato_speed(record.l, T_s=T, P=P)
+    i0 = (float(record.i_d[0]), float(record.i_q[0]))
+
+    def sim(theta):
+        return np.stack(simulate_currents(theta, record.u_d, record.u_q, v0, T_s=T,
+                                          pole_pitch=pitch, initial_current=i0))  # fmt: skip
+
+    base = sim(th)
+    # the floor: noise on every channel of the held-out record, the model at the MAP
+    R = int(replicates)
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    e = gen.standard_normal((R, n, 5)) @ (V * np.sqrt(np.clip(w, 0.0, None))).T
+    i_meas = base[:, None, :] + np.moveaxis(e[:, :, :2], 2, 0)
+    ud, uq = record.u_d[None] + e[:, :, 2], record.u_q[None] + e[:, :, 3]
+    b, a = ato_coefficients(T, P=P)
+    lr = record.l[None] + e[:, :, 4]  # ato_speed of each replicate (at rest at its l[0])
+    v, _ = signal.lfilter(b, a, lr, axis=1, zi=signal.lfilter_zi(b, a)[None, :] * lr[:, :1])
+    hat = _simulate_batch(th, ud, uq, v, T_s=T, pole_pitch=pitch, i0=i_meas[:, :, 0])
+    fl = np.mean(np.sum((i_meas[:, :, s] - hat[:, :, s]) ** 2, axis=0), axis=1)
+    mu, sd = float(np.mean(fl)), float(np.std(fl, ddof=1))
+    sd = math.hypot(sd, mu * scale_rel_sd)  # an estimated scale's own uncertainty
+    # the MAP's error: the derivative of the simulated currents, central differences
+    # (step 1e-4 of each parameter: the truncation error is O(1e-8) relative, far below
+    # what the band needs)
+    G = np.empty((2 * (n - int(skip)), 4))
+    for j in range(4):
+        h = 1e-4 * abs(th[j]) if th[j] != 0 else 1e-8
+        up, dn = th.copy(), th.copy()
+        up[j] += h
+        dn[j] -= h
+        if dn[j] <= 0 and j < 2:  # keep the inductances positive: a forward difference
+            dn[j] = th[j]
+            G[:, j] = (sim(up)[:, s] - base[:, s]).ravel() / h
+        else:
+            G[:, j] = (sim(up)[:, s] - sim(dn)[:, s]).ravel() / (2 * h)
+    A = G.T @ G / (n - int(skip))
+    excess, bands = [], []
+    for al in alpha:
+        lo, hi = profile_intervals(result, 1.0 - al / 4.0)
+        if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
+            corners = np.stack(np.meshgrid(*[[lo[j] - th[j], hi[j] - th[j]] for j in range(4)]),
+                               axis=-1).reshape(-1, 4)  # fmt: skip
+            ex = float(np.max(np.einsum("ci,ij,cj->c", corners, A, corners)))
+        else:
+            ex = math.inf
+        z = -float(_ndtri(al / 2.0))
+        excess.append(ex)
+        bands.append((mu - z * sd, mu + z * sd + ex))
+    return ValidationBand(floor=floor, floor_mean=mu, floor_sd=sd, excess_note=excess[0],
+                          excess_error=excess[1], note=bands[0], error=bands[1],
+                          replicates=R, noise_scale=scale)  # fmt: skip
+
+
+def _ndtri(p: float) -> float:
+    from scipy import special
+
+    return float(special.ndtri(p))
 
 
 # ``bingham_bayes.pmlsm.validate(...)`` calls :func:`validate` and stays this module.

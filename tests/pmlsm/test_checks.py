@@ -192,15 +192,48 @@ def test_prior_distance_names_a_prior_in_micro_units(clean, clean_result):
     assert _by_name(res)["prior_distance"].severity == "ok"
 
 
-def test_validation_check(clean):
-    val = _record(2000, 0.1, 8)
-    floor = val.noise_cov[0, 0] + val.noise_cov[1, 1]
-    good = pmlsm.validate(THETA, val, skip=100).mse
-    assert ck.check_validation(good, val.noise_cov, samples=1900).severity == "ok"
-    bad = pmlsm.validate(1.5 * THETA, val, skip=100).mse
-    c = ck.check_validation(bad, val.noise_cov, samples=1900)
-    assert c.failed and c.measured == pytest.approx(bad / floor)
-    assert ck.check_validation(None, val.noise_cov, samples=0).severity == "skipped"
+@pytest.fixture(scope="module")
+def held_out():
+    """A 9,000-sample record: the first 6,000 identify, the last 3,000 validate."""
+    rec = _record(9000, 0.1, 8)
+    res = pmlsm.identify(rec.slice(0, 6000), record_every=0)
+    return res, rec.slice(6000, None)
+
+
+def _validation(res, val):
+    band = pmlsm.validate.validation_band(res, val, skip=100)
+    mse = pmlsm.validate(res.posterior.mean, val, skip=100).mse
+    return ck.check_validation(mse, val.noise_cov, samples=len(val) - 100, band=band), band
+
+
+def test_validation_check_passes_a_clean_record(held_out):
+    c, band = _validation(*held_out)
+    assert c.severity == "ok", c.message
+    floor = band.floor
+    assert band.note[0] < floor < band.note[1] < band.error[1]
+    assert band.error[0] < band.note[0]
+    assert ck.check_validation(None, held_out[1].noise_cov, samples=0).severity == "skipped"
+
+
+def test_validation_check_flags_a_motor_that_changed(held_out):
+    """Held-out data of a motor whose resistance rose by 30 %: the MAP misses them."""
+    res, val = held_out
+    rng = np.random.default_rng(81)
+    u = pmlsm.prgs(3000, T_s=T_S, T_u=17.24e-3, rng=rng)
+    hot = dataclasses.replace(P, R=1.3 * P.R)
+    changed = pmlsm.simulate(hot, u, T_s=T_S, noise_cov=val.noise_cov, rng=rng)
+    c, band = _validation(res, changed)
+    assert c.failed and c.measured > band.note[1] / band.floor
+    assert "changed" in c.message
+
+
+def test_validation_check_flags_a_current_noise_given_too_large(held_out):
+    """The current noise covariance stated 4 times too large: fitted better than allowed."""
+    res, val = held_out
+    S = val.noise_cov.copy()
+    S[:2, :2] *= 4.0
+    c, _ = _validation(res, dataclasses.replace(val, noise_cov=S))
+    assert c.severity == "error" and "too large" in c.message
 
 
 def _csv(rec, path, edit=None, meta_edit=None):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from bingham_bayes import pmlsm
 from bingham_bayes.pmlsm import (
     ATO_P,
     PMLSMParams,
@@ -138,3 +139,86 @@ def test_bad_input():
         validation_mse(z, z, z, z[:3])
     with pytest.raises(ValueError, match="`reduction`"):
         validation_mse(z, z, z, z, reduction="max")
+
+
+# ---------------------------------------------------------------- validation band
+def _held_out(noise: float, seed: int = 8):
+    rng = np.random.default_rng(seed)
+    p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    u = pmlsm.prgs(9000, T_s=T_s, T_u=17.24e-3, rng=rng)
+    rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=noise * pmlsm.TABLE_7_1_NOISE_COV, rng=rng)
+    return pmlsm.identify(rec.slice(0, 6000), record_every=0), rec.slice(6000, None)
+
+
+def test_batch_simulation_is_simulate_currents_per_replicate():
+    from bingham_bayes.pmlsm.validate import _simulate_batch
+
+    rng = np.random.default_rng(3)
+    p = pmlsm.PMLSMParams.table_7_1()
+    n = 400
+    ud, uq = rng.normal(0, 3, (3, n)), rng.normal(0, 3, (3, n))
+    v = np.cumsum(rng.normal(0, 5, (3, n)), axis=1)
+    th = p.theta * rng.uniform(0.5, 1.5, (3, 4))
+    i0 = rng.normal(0, 1, (2, 3))
+    out = _simulate_batch(th, ud, uq, v, T_s=pmlsm.TABLE_7_1_T_S, pole_pitch=30.0, i0=i0)
+    for r in range(3):
+        ref = simulate_currents(th[r], ud[r], uq[r], v[r], T_s=pmlsm.TABLE_7_1_T_S,
+                                pole_pitch=30.0, initial_current=tuple(i0[:, r]))  # fmt: skip
+        np.testing.assert_allclose(out[:, r], np.stack(ref), rtol=1e-12, atol=1e-12)
+
+
+def test_band_floor_is_the_mse_at_the_truth_on_fresh_records():
+    """The band's floor (noise replicates on one record) against the MSE at the true
+    parameters on 200 independently simulated held-out records (the motor's ODE, fresh
+    inputs and noise). Tolerance 5 combined Monte Carlo SE (false-failure rate ~6e-7)."""
+    res, val = _held_out(0.1)
+    band = pmlsm.validate.validation_band(res, val, skip=100)
+    p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    rng = np.random.default_rng(12)
+    mses = []
+    for _ in range(200):
+        u = pmlsm.prgs(3000, T_s=T_s, T_u=17.24e-3, rng=rng)
+        rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=val.noise_cov, rng=rng)
+        mses.append(pmlsm.validate(p.theta, rec, skip=100).mse)
+    mses = np.array(mses)
+    m, s = mses.mean(), mses.std(ddof=1)
+    se = np.hypot(s / np.sqrt(mses.size), band.floor_sd / np.sqrt(band.replicates))
+    assert abs(band.floor_mean - m) <= 5 * se
+    rel = np.sqrt(1 / (2 * (mses.size - 1)) + 1 / (2 * (band.replicates - 1)))
+    assert abs(np.log(band.floor_sd / s)) <= 5 * rel
+    assert band.floor == pytest.approx(val.noise_cov[0, 0] + val.noise_cov[1, 1])
+
+
+def test_band_excess_linearisation_matches_the_exact_simulation_at_the_corners():
+    """The most the MAP's error adds, linearised, against the exact simulated MSE change
+    at the 16 corners of the parameters' intervals (measured 2.6 % apart at 1/10 noise)."""
+    from bingham_bayes.pmlsm.profile import profile_intervals
+
+    res, val = _held_out(0.1)
+    band = pmlsm.validate.validation_band(res, val, skip=100)
+    th = res.posterior.mean
+    lo, hi = profile_intervals(res, 1 - 1e-3 / 4)
+    v0 = ato_speed(val.l, T_s=val.T_s)
+
+    def sim(t):
+        return np.stack(simulate_currents(t, val.u_d, val.u_q, v0, T_s=val.T_s,
+                                          pole_pitch=val.pole_pitch,
+                                          initial_current=(val.i_d[0], val.i_q[0])))[:, 100:]
+
+    base = sim(th)
+    corners = np.stack(np.meshgrid(*[[lo[j], hi[j]] for j in range(4)]), -1).reshape(-1, 4)
+    exact = max(np.mean(np.sum((sim(c) - base) ** 2, axis=0)) for c in corners)
+    assert band.excess_note == pytest.approx(exact, rel=0.1)
+    z = 3.2905267314918945  # Phi^-1(1 - 1e-3 / 2)
+    assert band.note[1] == pytest.approx(band.floor_mean + z * band.floor_sd + band.excess_note)
+    assert band.note[0] == pytest.approx(band.floor_mean - z * band.floor_sd)
+
+
+def test_band_bad_input():
+    res, val = _held_out(0.1)
+    with pytest.raises(ValueError, match="`skip`"):
+        pmlsm.validate.validation_band(res, val, skip=len(val))
+    with pytest.raises(ValueError, match="`replicates`"):
+        pmlsm.validate.validation_band(res, val, replicates=2)
+    with pytest.raises(ValueError, match="`record`"):
+        pmlsm.validate.validation_band(res, val.signals())
