@@ -110,16 +110,20 @@ The checks
 Measured false-note rates (``python benchmarks/bench_pmlsm_checks.py --records 300
 --scale-records 200``: 300 clean Tab. 7.1 records of 20,000 samples per noise level, each
 level its own draws, the first 14,000 identify, flat prior): at 1/10 and 1 of the eq.
-7.25 noise every consistency check failed on at most 3 of 300 (1.0%; at 1/10
-``residual_eq2`` 2; at the full noise ``validation`` 3 of 298, ``equations_agree`` 1,
-``prior_distance`` 1 with a prior drawn around the truth; the others 0). The residual
-p-values are uniform (KS p 0.051-0.85; below 0.05: 7.0%, 7.0% at 1/10, 4.7%, 5.0% at the
-full noise, binomial SE 1.3%, so within 1.6 SE; see above for 600 more records per
-level); ``equations_agree`` is not uniform at the full noise (KS p 5e-4) and reached the
-note level once. ``large_sample`` fired on 0 of 300 at 1/10 and on 297 of 300 at the
-full noise, where the normal intervals covered L_q and Psi_PM 0.88 and 0.87.
-``channel_noise``, ``position_range``, ``time_scale``, ``excitation`` never fired. A
-noise covariance 1/4 or 4 times the true one was refused on 200 of 200 records.
+7.25 noise every consistency check failed on at most 2 of 300 (0.7%; at 1/10
+``residual_eq2`` 2; at the full noise ``equations_agree`` 1, ``prior_distance`` 1 with a
+prior drawn around the truth; ``validation`` 0 of 300 and 0 of 298; the others 0). The
+residual p-values are uniform (KS p 0.051-0.85; below 0.05: 7.0%, 7.0% at 1/10, 4.7%,
+5.0% at the full noise, binomial SE 1.3%, so within 1.6 SE; see above for 600 more
+records per level); ``equations_agree`` is not uniform at the full noise (KS p 5e-4) and
+reached the note level once. ``large_sample`` fired on 0 of 300 at 1/10 and on 297 of
+300 at the full noise, where the normal intervals covered L_q and Psi_PM 0.88 and 0.87.
+The ``validation`` band's upper end was finite on 300 of 300 records at 1/10 (median
+1.25 times the floor, range 1.09-4.8) and on 102 of 298 at the full noise, where the
+parameters' short-record intervals are often unbounded at its level: there the held-out
+MSE of a clean record reached 40 times the floor, which no fixed band could tell from a
+defect. ``channel_noise``, ``position_range``, ``time_scale``, ``excitation`` never
+fired. A noise covariance 1/4 or 4 times the true one was refused on 200 of 200 records.
 """
 
 from __future__ import annotations
