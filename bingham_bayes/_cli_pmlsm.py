@@ -496,7 +496,16 @@ def run_identification(rec, *, prior: _Prior, forgetting: float, form: str, outp
         if v_map is not None:
             from .pmlsm.validate import validation_band
 
-            band = validation_band(res, rec_val, skip=skip)
+            try:
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("error", message=_FP_WARNINGS,
+                                            category=RuntimeWarning)  # fmt: skip
+                    band = validation_band(res, rec_val, skip=skip)
+            except (ValueError, RuntimeWarning, ArithmeticError) as exc:
+                val["notes"]["band"] = f"no validation band: {exc}"
+
+        if band is not None:
+
             def fin(xs):  # JSON has no infinity: an unbounded end is null
                 return [x if np.isfinite(x) else None for x in xs]
 

@@ -847,7 +847,8 @@ def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int, band=No
     floor = float(S[0, 0] + S[1, 1]) if band is None else band.floor
     if mse is None or not math.isfinite(mse) or floor <= 0 or band is None:
         exp = f"MSE near the current noise floor {floor:.4g} A^2"
-        return Check("validation", "skipped", None, exp, None, "not validated")
+        why = "not validated" if band is not None or mse is None else "no validation band"
+        return Check("validation", "skipped", None, exp, None, why)
     lo, hi = (x / floor for x in band.note)
     top = "no upper end (the record does not bound every parameter)" if not math.isfinite(
         hi) else f"{hi:.3g}"  # fmt: skip

@@ -585,8 +585,10 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
     if record.pole_pitch is None:
         raise ValueError("`record` needs a pole pitch")
     n = len(record)
-    if isinstance(skip, bool) or int(skip) != skip or not 0 <= int(skip) < n - 1:
-        raise ValueError(f"`skip` must be an integer in [0, {n - 1}); got {skip!r}")
+    if n < 2:
+        raise ValueError(f"`record` must have at least 2 samples; got {n}")
+    if isinstance(skip, bool) or int(skip) != skip or not 0 <= int(skip) < n:
+        raise ValueError(f"`skip` must be an integer in [0, {n}); got {skip!r}")
     if isinstance(replicates, bool) or int(replicates) != replicates or replicates < 8:
         raise ValueError(f"`replicates` must be an integer of at least 8; got {replicates!r}")
     gen = _validate.as_rng(rng)

@@ -216,9 +216,13 @@ def test_band_excess_linearisation_matches_the_exact_simulation_at_the_corners()
 
 def test_band_bad_input():
     res, val = _held_out(0.1)
+    short = pmlsm.validate.validation_band(res, val.slice(0, 30), skip=29)  # one sample scored
+    assert np.isfinite(short.floor_mean) and short.note[0] < short.floor_mean
     with pytest.raises(ValueError, match="`skip`"):
         pmlsm.validate.validation_band(res, val, skip=len(val))
     with pytest.raises(ValueError, match="`replicates`"):
         pmlsm.validate.validation_band(res, val, replicates=2)
     with pytest.raises(ValueError, match="`record`"):
         pmlsm.validate.validation_band(res, val.signals())
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        pmlsm.validate.validation_band(res, val.slice(0, 1))
