@@ -395,19 +395,19 @@ def main(argv: list[str] | None = None) -> int:
     for name, every in (("numba_update", 0), ("numba_records_every_50", 50),
                         ("numba_posterior_every_sample", 1)):  # fmt: skip
         results[name] = _kernel_stats([timed(every) for _ in range(repeat)], N_LONG)
-    from bingham_bayes.pmlsm import _kernel, _kernel_aot, _kernel_cache
+    from bingham_bayes.pmlsm import _kernel, _kernel_aot, _kernel_api
 
     aot = _kernel_aot.load()
     results["kernel_form"] = "ahead-of-time" if aot is not None else "just-in-time"
     if aot is not None:  # the same update with numba's jitted kernel, for comparison
-        real = _kernel_cache.functions
-        _kernel_cache.functions = lambda: (_kernel.run_block, _kernel.finish_block)
+        real = _kernel_api.functions
+        _kernel_api.functions = lambda: (_kernel.run_block, _kernel.finish_block)
         try:
             fresh("numba").run(sig[:100], record_every=0)  # its cache load
             results["numba_update_jit"] = _kernel_stats([timed(0) for _ in range(repeat)],
                                                         N_LONG)  # fmt: skip
         finally:
-            _kernel_cache.functions = real
+            _kernel_api.functions = real
 
     sub = sig[:n_np]
     np_times = []

@@ -39,11 +39,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernel_cache import STATUS_MESSAGES
 from ._kernel_linalg import _all_finite, _chol_inv, laplace_precision
 from ._kernel_record import record
 
-__all__ = ["run_block", "finish_block", "record", "STATUS_MESSAGES"]
+__all__ = ["run_block", "finish_block", "record"]
 
 # vech pairs of [C_1 (4 x 4); C_2 (5 x 5)] in the row layout d = [d_1; d_2] (9 entries)
 _PA = np.array([a for a in range(4) for b in range(a, 4)]

@@ -22,8 +22,8 @@ going to compile, builds the ahead-of-time module (or, where it cannot be built,
 jitted kernel once on a few synthetic samples so that its compilation or cache load
 happens there), timed, and not inside an identification's clock. ``python -m
 bingham_bayes.pmlsm._kernel_cache`` does it from a shell (the demo script's set-up).
-:func:`functions` is what the estimator calls: the ahead-of-time entry points when they
-are built, else the jitted ones.
+The estimator calls :func:`._kernel_api.functions`: the ahead-of-time entry points when
+they are built, else the jitted ones.
 """
 
 from __future__ import annotations
@@ -33,21 +33,10 @@ import time
 from dataclasses import dataclass
 from typing import TextIO
 
-__all__ = ["KernelSetup", "is_cached", "prepare", "functions", "STATUS_MESSAGES"]
+__all__ = ["KernelSetup", "is_cached", "prepare"]
 
 #: What the first compilation costs, as the message states it (measured range).
 COMPILE_ESTIMATE = "about 10-60 s"
-
-#: Status codes of the kernel's ``run_block`` (0 = success).
-STATUS_MESSAGES = {
-    1: "the information matrix overflowed",
-    2: "the information matrix lost positive definiteness (no excitation with a forgotten "
-    "prior?)",
-    3: "P = R^-1 overflowed",
-    4: "the iterate has a zero last entry (no theta)",
-    5: "the new estimate is not finite",
-    6: "the Laplace precision is not finite",
-}
 
 
 @dataclass(frozen=True)
@@ -116,16 +105,6 @@ def is_cached() -> bool:
     if _kernel_aot.load() is not None:
         return True
     return _kernel_aot.unavailable() is not None and _jit_cached()
-
-
-def functions():
-    """``(run_block, finish_block)``: ahead of time when built, else jitted (imports numba)."""
-    from . import _kernel_aot
-
-    mod = _kernel_aot.load()
-    if mod is None:
-        from . import _kernel as mod
-    return mod.run_block, mod.finish_block
 
 
 def _run_once() -> None:

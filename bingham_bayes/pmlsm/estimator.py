@@ -693,7 +693,7 @@ class PMLSMRGTLS:
 
     # ------------------------------------------------------------------ compiled
     def _run_numba(self, sig: np.ndarray, record_every: int) -> Trajectory:
-        from ._kernel_cache import STATUS_MESSAGES, functions
+        from ._kernel_api import STATUS_MESSAGES, functions
 
         try:  # ahead of time when built (no numba import), else numba's jit
             run_block, finish_block = functions()

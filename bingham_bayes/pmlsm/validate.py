@@ -496,6 +496,21 @@ class ValidationBand:
     noise_scale : float
         Factor on the record's noise covariance (1, or the pooled estimate of the two
         equations' scales when ``result`` estimated them).
+
+    Examples
+    --------
+    The band of a held-out part at 1/10 of the eq. 7.25 noise, in units of the floor
+    (its lower end from the floor's spread, its upper end also from the MAP's error):
+
+    >>> from bingham_bayes import pmlsm
+    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    >>> u = pmlsm.prgs(9000, T_s=T_s, T_u=17.24e-3, rng=0)
+    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
+    >>> res = pmlsm.identify(rec.slice(0, 6000), record_every=0)
+    >>> band = pmlsm.validate.validation_band(res, rec.slice(6000, None), skip=100)
+    >>> lo, hi = (x / band.floor for x in band.note)
+    >>> bool(0.9 < lo < 1.0 < hi), band.replicates
+    (True, 128)
     """
 
     floor: float

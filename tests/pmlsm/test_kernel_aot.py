@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bingham_bayes import pmlsm
-from bingham_bayes.pmlsm import _kernel, _kernel_aot, _kernel_cache
+from bingham_bayes.pmlsm import _kernel, _kernel_aot, _kernel_api, _kernel_cache
 from bingham_bayes.pmlsm.estimator import PMLSMRGTLS
 
 
@@ -42,7 +42,7 @@ def _record(n: int, seed: int, noise: float = 0.1):
 
 
 def _run(functions, monkeypatch, rec, sig, **kw):
-    monkeypatch.setattr(_kernel_cache, "functions", lambda: functions)
+    monkeypatch.setattr(_kernel_api, "functions", lambda: functions)
     est = PMLSMRGTLS.from_noise_cov(rec.noise_cov, rec, nonfinite="skip", **kw)
     parts = [est.run(sig[lo : lo + 700], record_every=50) for lo in range(0, len(sig), 700)]
     return est.state_dict(), parts
@@ -77,7 +77,7 @@ def test_bit_for_bit_the_jitted_kernel(aot_module, monkeypatch, case):
 
 
 def test_the_estimator_uses_it_when_built(aot_module):
-    assert _kernel_cache.functions() == (aot_module.run_block, aot_module.finish_block)
+    assert _kernel_api.functions() == (aot_module.run_block, aot_module.finish_block)
     assert _kernel_cache.is_cached()
     stream = io.StringIO()
     setup = _kernel_cache.prepare(announce=stream)
@@ -107,7 +107,7 @@ def test_a_failed_build_is_recorded_and_the_jitted_kernel_used(tmp_path, monkeyp
     assert why is not None and "numba.pycc" in why
     assert list(tmp_path.rglob("*.unavailable")) and not list(tmp_path.rglob("*.so"))
     assert not [p for p in tmp_path.rglob(".aot-*")]  # the build folder is removed
-    assert _kernel_cache.functions() == (_kernel.run_block, _kernel.finish_block)
+    assert _kernel_api.functions() == (_kernel.run_block, _kernel.finish_block)
     setup = _kernel_cache.prepare()
     assert setup.form == "just-in-time"
 
