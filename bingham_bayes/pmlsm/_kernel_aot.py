@@ -14,7 +14,8 @@ benchmark machine); :func:`load` finds it. It needs numba and a C compiler at bu
 (numba.pycc links with the platform's compiler) and only numpy afterwards. Where it
 cannot be built -- no compiler, a numba without ``pycc``, a platform other than Linux
 (the CPU identity that keys the machine code is read from ``/proc/cpuinfo``) -- the
-reason is written beside it once, and the jitted kernel is used as before.
+reason is written beside it once (``_pmlsm_kernel_<key>.unavailable``; delete it to try
+again, e.g. after installing a compiler), and the jitted kernel is used as before.
 
 The module is keyed by the kernel's source, the interpreter's extension-module tag and
 the CPU's model and feature flags: code compiled for one CPU is never loaded on another
