@@ -525,7 +525,7 @@ class ValidationBand:
 
 
 def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
-                    replicates: int = 128, P: float = ATO_P, rng=0,
+                    replicates: int = 128, window: int = 4096, P: float = ATO_P, rng=0,
                     alpha: tuple[float, float] = (1e-3, 1e-6)) -> ValidationBand:  # fmt: skip
     r"""Return the range the noise model allows the validation MSE of ``result``'s MAP.
 
@@ -569,6 +569,12 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
         Leading samples excluded, as in :func:`validate`.
     replicates : int, optional
         Monte Carlo replicates of the floor (128: its sd to about 6 %).
+    window : int, optional
+        Samples each replicate scores (after ``skip``; default 4096, a bounded cost on
+        long records): the floor's mean is the window's, its sd the window's times
+        :math:`\sqrt{W / n}` for the :math:`n` samples scored (the error is stationary
+        and correlated over a few electrical time constants, far shorter than the
+        window).
     P : float, optional
         ATO parameter.
     rng : int or numpy.random.Generator, optional
@@ -606,6 +612,8 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
         raise ValueError(f"`skip` must be an integer in [0, {n}); got {skip!r}")
     if isinstance(replicates, bool) or int(replicates) != replicates or replicates < 8:
         raise ValueError(f"`replicates` must be an integer of at least 8; got {replicates!r}")
+    if isinstance(window, bool) or int(window) != window or window < 1:
+        raise ValueError(f"`window` must be a positive integer; got {window!r}")
     gen = _validate.as_rng(rng)
     th = _as_theta(result.posterior.mean)
     T, pitch = record.T_s, record.pole_pitch
@@ -629,16 +637,23 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
     base = sim(th)
     # the floor: noise on every channel of the held-out record, the model at the MAP
     R = int(replicates)
+    # the replicates score the first `window` samples after `skip`; the MSE of the whole
+    # part is a mean over n_s samples of a stationary error, so its sd is the window's
+    # times sqrt(window / n_s) (the error's correlation, a few electrical time constants,
+    # is far shorter than the window)
+    n_s = n - int(skip)
+    W = min(n_s, int(window))
+    nw = int(skip) + W
     w, V = np.linalg.eigh(0.5 * (S + S.T))
-    e = gen.standard_normal((R, n, 5)) @ (V * np.sqrt(np.clip(w, 0.0, None))).T
-    i_meas = base[:, None, :] + np.moveaxis(e[:, :, :2], 2, 0)
-    ud, uq = record.u_d[None] + e[:, :, 2], record.u_q[None] + e[:, :, 3]
+    e = gen.standard_normal((R, nw, 5)) @ (V * np.sqrt(np.clip(w, 0.0, None))).T
+    i_meas = base[:, None, :nw] + np.moveaxis(e[:, :, :2], 2, 0)
+    ud, uq = record.u_d[None, :nw] + e[:, :, 2], record.u_q[None, :nw] + e[:, :, 3]
     b, a = ato_coefficients(T, P=P)
-    lr = record.l[None] + e[:, :, 4]  # ato_speed of each replicate (at rest at its l[0])
+    lr = record.l[None, :nw] + e[:, :, 4]  # ato_speed of each replicate (at rest at l[0])
     v, _ = signal.lfilter(b, a, lr, axis=1, zi=signal.lfilter_zi(b, a)[None, :] * lr[:, :1])
     hat = _simulate_batch(th, ud, uq, v, T_s=T, pole_pitch=pitch, i0=i_meas[:, :, 0])
     fl = np.mean(np.sum((i_meas[:, :, s] - hat[:, :, s]) ** 2, axis=0), axis=1)
-    mu, sd = float(np.mean(fl)), float(np.std(fl, ddof=1))
+    mu, sd = float(np.mean(fl)), float(np.std(fl, ddof=1)) * math.sqrt(W / n_s)
     sd = math.hypot(sd, mu * scale_rel_sd)  # an estimated scale's own uncertainty
     # the MAP's error: the derivative of the simulated currents, central differences
     # (step 1e-4 of each parameter: the truncation error is O(1e-8) relative, far below

@@ -222,7 +222,28 @@ def test_band_bad_input():
         pmlsm.validate.validation_band(res, val, skip=len(val))
     with pytest.raises(ValueError, match="`replicates`"):
         pmlsm.validate.validation_band(res, val, replicates=2)
+    with pytest.raises(ValueError, match="`window`"):
+        pmlsm.validate.validation_band(res, val, window=0)
     with pytest.raises(ValueError, match="`record`"):
         pmlsm.validate.validation_band(res, val.signals())
     with pytest.raises(ValueError, match="at least 2 samples"):
         pmlsm.validate.validation_band(res, val.slice(0, 1))
+
+
+def test_band_floor_on_a_window_is_the_floor_on_the_whole_part():
+    """A 12,000-sample held-out part: the floor from 2,000-sample windows (sd scaled by
+    sqrt(window / n)) against the replicates scoring every sample. 5 combined Monte
+    Carlo SE (independent replicate seeds)."""
+    rng = np.random.default_rng(21)
+    p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
+    u = pmlsm.prgs(18000, T_s=T_s, T_u=17.24e-3, rng=rng)
+    rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=rng)
+    res = pmlsm.identify(rec.slice(0, 6000), record_every=0)
+    val = rec.slice(6000, None)
+    full = pmlsm.validate.validation_band(res, val, skip=100, window=len(val), rng=1)
+    win = pmlsm.validate.validation_band(res, val, skip=100, window=2000, rng=2)
+    n, R = len(val) - 100, full.replicates
+    se = np.hypot(full.floor_sd, win.floor_sd * np.sqrt(n / 2000)) / np.sqrt(R)
+    assert abs(full.floor_mean - win.floor_mean) <= 5 * se
+    assert abs(np.log(win.floor_sd / full.floor_sd)) <= 5 * np.sqrt(2 / (2 * (R - 1)))
+    assert win.excess_note == full.excess_note
