@@ -19,7 +19,7 @@ The checks
 ``excitation``
     The currents carry power beyond their noise: :math:`\sum_k i_k^2 / \sigma_i^2`
     against :math:`\chi^2_N` (pure noise: independent zero-mean samples). A record in
-    which neither current shows any (p above :data:`P_PURE_NOISE` = 0.05 for both) is
+    which neither current shows any (p above ``P_PURE_NOISE`` = 0.05 for both) is
     taken for pure noise: an error; between 1e-3 and 0.05 the excitation is weak: a note
     (a clean 3,000-sample record at the eq. 7.25 noise has p about 0.003).
 ``channel_noise``
@@ -129,13 +129,23 @@ fired. A noise covariance 1/4 or 4 times the true one was refused on 200 of 200 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy import special  # not scipy.stats, whose import costs the command line 0.3 s
 
-from .model import CHANNELS
+from ._check_core import (
+    FACTOR_ERROR,
+    LARGE_SAMPLE_WIDTH,
+    P_ERROR,
+    P_NOTE,
+    Check,
+    InconsistentRecordError,
+    _ok,
+    _severity,
+    _two_sided_scaled_chi2,
+    raise_if_gross,
+)
+from ._signal_checks import check_signals
 from .synthesis import THETA_NAMES, _entries
 
 __all__ = [
@@ -151,312 +161,6 @@ __all__ = [
     "residual_statistics",
     "raise_if_gross",
 ]
-
-#: p-value below which a check fails with a note.
-P_NOTE = 1e-3
-#: p-value below which a check is a gross inconsistency (an error).
-P_ERROR = 1e-6
-#: Factor between measured and modelled noise variance beyond which it is an error.
-FACTOR_ERROR = 10.0
-#: Largest width of the profile interval over the normal one at which the normal
-#: (large-sample) intervals are trusted.
-LARGE_SAMPLE_WIDTH = 1.5
-_CHI2_1_MEDIAN = 0.45493642311957283
-_UNIT = {"i_d": "A", "i_q": "A", "u_d": "V", "u_q": "V", "l": "mm"}
-
-
-@dataclass(frozen=True)
-class Check:
-    """Outcome of one check.
-
-    Attributes
-    ----------
-    name : str
-        The check (see the module docstring).
-    severity : {"ok", "note", "error", "skipped"}
-        ``"ok"``: passed; ``"note"``: failed; ``"error"``: a gross inconsistency;
-        ``"skipped"``: not applicable (the reason in ``message``).
-    measured : float or None
-        The measured value (its meaning in ``message``).
-    expected : str
-        The expected range, in words.
-    p_value : float or None
-        The p-value where the check is a test.
-    message : str
-        Plain words: what was measured, against what, and the likely cause.
-
-    Examples
-    --------
-    The checks of a clean 75 ms record (1/10 of the eq. 7.25 noise) pass; the residuals
-    of each voltage equation match the noise covariance (the noise scale ``measured``
-    is close to 1):
-
-    >>> import numpy as np
-    >>> from bingham_bayes import pmlsm
-    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
-    >>> u = pmlsm.prgs(1500, T_s=T_s, T_u=17.24e-3, rng=0)
-    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
-    >>> res = pmlsm.identify(rec, record_every=0)
-    >>> c = {c.name: c for c in res.checks}["residual_eq1"]
-    >>> c.severity, round(c.measured, 1), c.failed
-    ('ok', 1.0, False)
-    >>> sorted(c.to_json())
-    ['check', 'expected', 'measured', 'message', 'p_value', 'severity']
-    """
-
-    name: str
-    severity: str
-    measured: float | None
-    expected: str
-    p_value: float | None
-    message: str
-
-    @property
-    def failed(self) -> bool:
-        """``True`` for a note or an error."""
-        return self.severity in ("note", "error")
-
-    def to_json(self) -> dict[str, Any]:
-        """Return the check as a JSON-ready dict."""
-        f = (lambda x: None if x is None or not math.isfinite(x) else float(x))  # noqa: E731
-        return {"check": self.name, "severity": self.severity, "measured": f(self.measured),
-                "expected": self.expected, "p_value": f(self.p_value),
-                "message": self.message}  # fmt: skip
-
-
-class InconsistentRecordError(ValueError):
-    """A record grossly inconsistent with its noise model or units (the checks say which).
-
-    Attributes
-    ----------
-    checks : tuple of Check
-        The failed checks of severity ``"error"``.
-
-    Examples
-    --------
-    A record identified with 4 times its noise covariance is refused, naming the checks:
-
-    >>> from bingham_bayes import pmlsm
-    >>> p, T_s = pmlsm.PMLSMParams.table_7_1(), pmlsm.TABLE_7_1_T_S
-    >>> u = pmlsm.prgs(1500, T_s=T_s, T_u=17.24e-3, rng=0)
-    >>> rec = pmlsm.simulate(p, u, T_s=T_s, noise_cov=0.1 * pmlsm.TABLE_7_1_NOISE_COV, rng=1)
-    >>> try:
-    ...     pmlsm.identify(rec, noise_cov=4 * rec.noise_cov, record_every=0)
-    ... except pmlsm.InconsistentRecordError as exc:
-    ...     print([c.name for c in exc.checks], isinstance(exc, ValueError))
-    ['residual_eq1', 'residual_eq2'] True
-    """
-
-    def __init__(self, message: str, checks: tuple[Check, ...]):
-        super().__init__(message)
-        self.checks = checks
-
-
-def _ok(name: str, measured, expected: str, p=None, message: str = "") -> Check:
-    return Check(name, "ok", measured, expected, p, message)
-
-
-def _severity(p: float | None, factor: float | None = None) -> str:
-    gross = (p is not None and p < P_ERROR) or (
-        factor is not None and (factor > FACTOR_ERROR or factor < 1.0 / FACTOR_ERROR))
-    if gross:
-        return "error"
-    if p is not None and p < P_NOTE:
-        return "note"
-    return "ok"
-
-
-def _two_sided_scaled_chi2(x: float, mean: float, var: float) -> float:
-    """Two-sided p-value of ``x`` under the scaled chi-square with this mean and variance."""
-    if not (mean > 0 and var > 0):
-        return float("nan")
-    g = var / (2.0 * mean)
-    nu = 2.0 * mean * mean / var
-    lo, hi = special.chdtr(nu, x / g), special.chdtrc(nu, x / g)
-    return float(min(1.0, 2.0 * min(lo, hi)))
-
-
-# ---------------------------------------------------------------------- before the work
-def check_signals(sig: np.ndarray, noise_cov: np.ndarray, *, T_s: float,
-                  pole_pitch: float, origin: Any = None) -> list[Check]:  # fmt: skip
-    """Check the raw samples against the noise model (cheap; before the identification).
-
-    Parameters
-    ----------
-    sig : numpy.ndarray, shape (N, 5)
-        Measured ``[i_d, i_q, u_d, u_q, l]`` (non-finite rows are left out).
-    noise_cov : numpy.ndarray, shape (5, 5)
-        Noise covariance of one sample.
-    T_s, pole_pitch : float
-        Sampling period [s] and pole pitch (unit of ``l``).
-    origin : FileOrigin, optional
-        What the file said (:class:`~bingham_bayes.pmlsm.io.FileOrigin`); the ``t``
-        column and sidecar checks are skipped without it.
-
-    Returns
-    -------
-    list of Check
-        ``excitation``, ``channel_noise``, ``position_range``, ``t_column``, ``sidecar``.
-    """
-    S = np.asarray(noise_cov, dtype=float)
-    ok = np.isfinite(sig).all(axis=1)
-    x = sig[ok]
-    out = [_excitation(x, S), _channel_noise(sig, S), _position_range(x, S)]
-    out += [_t_column(origin, T_s), _sidecar(origin)]
-    return out
-
-
-#: Above this p-value for both currents the record is taken for pure noise (refused).
-P_PURE_NOISE = 0.05
-
-
-def _excitation(x: np.ndarray, S: np.ndarray) -> Check:
-    n = x.shape[0]
-    exp = "at least one current with power beyond its noise (p < 1e-3 against pure noise)"
-    ps, ratios = [], []
-    for j in (0, 1):
-        if S[j, j] <= 0:
-            return _ok("excitation", None, exp, None, "current noise variance is zero")
-        q = float(np.sum(x[:, j] ** 2) / S[j, j])
-        ps.append(float(special.chdtrc(n, q)))
-        ratios.append(q / n)
-    p = min(ps)
-    if p < P_NOTE:
-        return _ok("excitation", max(ratios), exp, p)
-    msg = (f"the record looks like pure noise: the mean squares of i_d and i_q are "
-           f"{ratios[0]:.3g} and {ratios[1]:.3g} times their noise variances (p = {p:.3g} "
-           "against noise alone), so the motor was not excited and the record says nothing "
-           "about its parameters; likely cause: no input voltage was applied, the wrong "
-           "columns were recorded, or the noise covariance is far too large")  # fmt: skip
-    if p < P_PURE_NOISE:  # some power beyond the noise, not much: weak, not absent
-        msg = (f"the excitation is weak: the mean squares of i_d and i_q are "
-               f"{ratios[0]:.3g} and {ratios[1]:.3g} times their noise variances (p = {p:.3g} "
-               "against noise alone), so the record tells little about the parameters; a "
-               "longer or more strongly excited record helps")  # fmt: skip
-        return Check("excitation", "note", max(ratios), exp, p, msg)
-    return Check("excitation", "error", max(ratios), exp, p, msg)
-
-
-def _channel_noise(sig: np.ndarray, S: np.ndarray) -> Check:
-    exp = f"high-frequency variance / modelled noise variance in [1/{FACTOR_ERROR:g}, " \
-          f"{FACTOR_ERROR:g}] (above 1: signal adds to it)"  # fmt: skip
-    d2 = sig[2:] - 2.0 * sig[1:-1] + sig[:-2]
-    bad = []
-    worst_r = 1.0
-    for j, ch in enumerate(CHANNELS):
-        col = d2[:, j]
-        col = col[np.isfinite(col)]
-        if col.size < 10 or S[j, j] <= 0:
-            continue
-        r = float(np.median(col * col) / (6.0 * _CHI2_1_MEDIAN) / S[j, j])
-        if abs(math.log(max(r, 1e-300))) > abs(math.log(worst_r)):
-            worst_r = max(r, 1e-300)
-        if r < 1.0 / FACTOR_ERROR or r > FACTOR_ERROR:
-            bad.append((ch, r))
-    if not bad:
-        return _ok("channel_noise", worst_r, exp)
-    parts = []
-    low = False
-    for ch, r in bad:
-        if r < 1.0 / FACTOR_ERROR:
-            low = True
-            unit = _UNIT[ch]
-            guess = {"mm": "m instead of mm", "A": "kA or the noise covariance in mA^2",
-                     "V": "kV or the noise covariance in mV^2"}[unit]  # fmt: skip
-            size = (f"{r:.3g} times the modelled variance (sd {math.sqrt(1.0 / r):.3g} times "
-                    "smaller)" if r > 0 else "zero (the channel has no noise)")  # fmt: skip
-            parts.append(f"{ch}: its sample-to-sample noise is {size}; likely cause: {ch} in "
-                         f"{guess}, or a noise covariance too large for {ch}")  # fmt: skip
-        else:
-            unit = _UNIT[ch]
-            guess = {"mm": "um instead of mm", "A": "mA instead of A",
-                     "V": "mV instead of V"}[unit]  # fmt: skip
-            parts.append(f"{ch}: its sample-to-sample variation is {r:.3g} times the modelled "
-                         f"noise variance; likely cause: {ch} in {guess}, a noise covariance "
-                         f"too small for {ch}, or fast dynamics in {ch}")  # fmt: skip
-    sev = "error" if low else "note"
-    ch0, r0 = bad[0]
-    msg = ("the record's noise does not match the noise covariance channel by channel "
-           "(second differences against 6 sigma^2): " + "; ".join(parts))
-    return Check("channel_noise", sev, r0, exp, None, msg)
-
-
-def _position_range(x: np.ndarray, S: np.ndarray) -> Check:
-    exp = "position range at least 100 position-noise sd"
-    sd = math.sqrt(max(S[4, 4], 0.0))
-    span = float(np.ptp(x[:, 4])) if x.shape[0] else 0.0
-    if sd == 0.0:
-        return _ok("position_range", None, exp, None, "position noise variance is zero")
-    r = span / sd
-    if r >= 100.0:
-        return _ok("position_range", r, exp)
-    msg = (f"the position spans only {r:.3g} noise sd ({span:.3g} against a noise sd of "
-           f"{sd:.3g}), so the speed terms and Psi_PM are barely informed; likely cause: "
-           "the motor hardly moved, or the position is in m while the noise covariance and "
-           "the pole pitch are in mm")  # fmt: skip
-    return Check("position_range", "note", r, exp, None, msg)
-
-
-def _t_column(origin: Any, T_s: float) -> Check:
-    exp = f"t increasing by T_s = {T_s:.6g} s (0.1% on average, 1% per step)"
-    t = None if origin is None else origin.t
-    if t is None or t.size < 2:
-        return Check("t_column", "skipped", None, exp, None, "no t column")
-    dt = np.diff(t)
-    mean_dt = float(np.mean(dt))
-    src = {"argument": "given as an option/argument", "metadata": "from the metadata",
-           "t column": "from the t column"}.get(origin.T_s_from, "")  # fmt: skip
-    if np.all(dt > 0) and abs(mean_dt / T_s - 1.0) <= 1e-3 \
-            and np.max(np.abs(dt - T_s)) <= 1e-2 * T_s:  # fmt: skip
-        return _ok("t_column", mean_dt, exp)
-    if np.all(dt < 0):
-        what, sev = f"decreases (the file is reversed: mean step {mean_dt:.3g} s)", "error"
-    elif np.any(dt <= 0):
-        k = int(np.argmax(dt <= 0))
-        what = (f"is not increasing (sample {k + 1} is at {t[k + 1]:.6g} s after "
-                f"{t[k]:.6g} s): samples are out of order or repeated")  # fmt: skip
-        sev = "note"
-    elif abs(mean_dt / T_s - 1.0) > 1e-3:
-        f = mean_dt / T_s
-        ms = " (a t column in ms, or T_s in ms?)" if 300 < f < 3000 or 3e-4 < f < 3e-3 else ""
-        what = f"steps by {mean_dt:.6g} s on average, {f:.4g} times T_s{ms}"
-        sev = "error" if (f > FACTOR_ERROR or f < 1 / FACTOR_ERROR) else "note"
-    else:
-        j = int(np.argmax(np.abs(dt - T_s)))
-        what = f"is not uniformly sampled (step {j + 1} is {dt[j]:.6g} s)"
-        sev = "note"
-    msg = (f"the t column of {origin.source} {what}, but T_s = {T_s:.6g} s ({src}); likely "
-           "cause: T_s or the t column in the wrong unit, a reversed or edited file, or "
-           "lost samples")  # fmt: skip
-    return Check("t_column", sev, mean_dt, exp, None, msg)
-
-
-def _sidecar(origin: Any) -> Check:
-    from .io import _FORMAT, _VERSION
-
-    exp = f"format {_FORMAT!r}, version <= {_VERSION} (or absent)"
-    if origin is None:
-        return Check("sidecar", "skipped", None, exp, None, "not read from a file")
-    meta = origin.metadata
-    probs = []
-    fmt = meta.get("format")
-    if fmt is not None and fmt != _FORMAT:
-        probs.append(f"format {fmt!r} is not {_FORMAT!r} (metadata of another program?)")
-    ver = meta.get("version")
-    if ver is not None:
-        if isinstance(ver, bool) or not isinstance(ver, int):
-            probs.append(f"version {ver!r} is not an integer")
-        elif ver > _VERSION:
-            probs.append(f"version {ver} is newer than this package reads ({_VERSION}); its "
-                         "fields may mean something else")  # fmt: skip
-        elif ver < 1:
-            probs.append(f"version {ver} is not a version of the format")
-    if not probs:
-        return _ok("sidecar", None if not isinstance(ver, int) else float(ver), exp)
-    msg = (f"the metadata of {origin.source}: " + "; ".join(probs) + "; the metadata "
-           "(T_s, pole pitch, noise covariance) may not be what this package assumes")
-    return Check("sidecar", "note", None, exp, None, msg)
-
 
 # ---------------------------------------------------------------------- after the work
 def residual_statistics(sig: np.ndarray, theta: np.ndarray, eq: int, *, Sigma: np.ndarray,
@@ -875,23 +579,7 @@ def check_validation(mse: float, noise_cov: np.ndarray, *, samples: int, band=No
     return Check("validation", sev, r, exp, None, msg)
 
 
-def raise_if_gross(checks, *, allow: bool, option: str = "allow_inconsistent=True") -> None:
-    """Raise :class:`InconsistentRecordError` for the checks of severity ``"error"``.
-
-    Parameters
-    ----------
-    checks : iterable of Check
-        Checks to look at.
-    allow : bool
-        Do not raise (the errors stay in the checks, as notes for the user).
-    option : str, optional
-        How the caller names the override (for the message).
-    """
-    gross = tuple(c for c in checks if c.severity == "error")
-    if allow or not gross:
-        return
-    names = ", ".join(c.name for c in gross)
-    raise InconsistentRecordError(
-        f"the record is grossly inconsistent with its noise model or units (check "
-        f"{names}): " + " | ".join(f"[{c.name}] {c.message}" for c in gross)
-        + f". Fix the cause, or pass {option} to identify it anyway", gross)
+# the public names are this module's (documentation, reprs, doctests)
+for _obj in (Check, InconsistentRecordError, raise_if_gross, check_signals):
+    _obj.__module__ = __name__
+del _obj

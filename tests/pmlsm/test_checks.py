@@ -391,10 +391,10 @@ def test_prior_distance_on_a_weak_record_is_a_note_not_a_refusal(tmp_path, capsy
 def test_excitation_pure_noise_weak_and_excited(ratio, severity):
     # sum i^2 / sigma^2 = N ratio exactly against chi^2_N (N = 3000): p about 0.49, 0.028,
     # 1e-26: pure noise is refused, weak excitation a note, a clear one passes
-    from bingham_bayes.pmlsm import checks
+    from bingham_bayes.pmlsm import _signal_checks
 
     n = 3000
     S = np.diag([2.0, 3.0, 1.0, 1.0, 1.0])
     x = np.tile(np.sqrt(ratio * np.diag(S)), (n, 1))
-    c = checks._excitation(x, S)
+    c = _signal_checks._excitation(x, S)
     assert c.name == "excitation" and c.severity == severity
