@@ -28,7 +28,6 @@ import datetime as _dt
 import json
 import os
 import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -78,11 +77,9 @@ def main() -> None:
     args = ap.parse_args()
     theta = pmlsm.PMLSMParams.table_7_1().theta
     load0 = os.getloadavg()
-    try:  # the commit that runs (before the work)
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip()  # fmt: skip
-    except OSError:
-        commit = None
+    from _stamp import commit as _commit  # benchmarks/_stamp.py (on the path when run)
+
+    commit = _commit()  # the commit that runs (before the work)
     t0 = time.perf_counter()
     n_id = int(round(args.samples * 0.7))
     cells = []
