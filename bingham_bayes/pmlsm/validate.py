@@ -31,7 +31,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
+from scipy import signal, special
 from scipy.integrate import solve_ivp
 
 from .. import _callable_module, _validate
@@ -679,18 +679,12 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
             ex = float(np.max(np.einsum("ci,ij,cj->c", corners, A, corners)))
         else:
             ex = math.inf
-        z = -float(_ndtri(al / 2.0))
+        z = -float(special.ndtri(al / 2.0))
         excess.append(ex)
         bands.append((mu - z * sd, mu + z * sd + ex))
     return ValidationBand(floor=floor, floor_mean=mu, floor_sd=sd, excess_note=excess[0],
                           excess_error=excess[1], note=bands[0], error=bands[1],
                           replicates=R, noise_scale=scale)  # fmt: skip
-
-
-def _ndtri(p: float) -> float:
-    from scipy import special
-
-    return float(special.ndtri(p))
 
 
 # ``bingham_bayes.pmlsm.validate(...)`` calls :func:`validate` and stays this module.
