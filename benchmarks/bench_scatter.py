@@ -30,7 +30,6 @@ import datetime as _dt
 import json
 import os
 import platform
-import subprocess
 import time
 import warnings
 from pathlib import Path
@@ -197,6 +196,9 @@ def main() -> None:
         write_readme()
         print(f"updated {README}")
         return
+    from _stamp import commit as _commit  # benchmarks/_stamp.py (on the path when run)
+
+    commit = _commit()  # the commit that runs (before the work)
     load0, t0 = os.getloadavg(), time.perf_counter()
     rows = []
     for k, (n, f) in enumerate((n, f) for n in NS for f in TAU_FACTORS):
@@ -211,11 +213,6 @@ def main() -> None:
             a = agreement(n, f, seed=11 + k)
             agree.append(a)
             print(f"NUTS N = {n}, tau/meas. sd = {f}: {json.dumps(a)}", flush=True)
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
     meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "machine": platform.processor() or platform.machine(), "commit": commit,
             "loadavg": [load0, os.getloadavg()], "seconds": time.perf_counter() - t0,

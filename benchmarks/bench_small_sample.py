@@ -22,7 +22,6 @@ import datetime as _dt
 import json
 import os
 import platform
-import subprocess
 import time
 import warnings
 from pathlib import Path
@@ -124,6 +123,9 @@ def main() -> None:
         write_readme()
         print(f"updated {README}")
         return
+    from _stamp import commit as _commit  # benchmarks/_stamp.py (on the path when run)
+
+    commit = _commit()  # the commit that runs (before the work)
     load0, t0 = os.getloadavg(), time.perf_counter()
     rows = []
     for k, (rel, n, noise, reps) in enumerate(CELLS):
@@ -132,11 +134,6 @@ def main() -> None:
         print(f"reliability {rel}, N = {n}, {noise}: default "
               f"{np.round(r['coverage_default'], 3)}, first order "
               f"{np.round(r['coverage_first_order'], 3)}", flush=True)  # fmt: skip
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
     meta = {"date_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "machine": platform.processor() or platform.machine(), "commit": commit,
             "loadavg": [load0, os.getloadavg()], "seconds": time.perf_counter() - t0,

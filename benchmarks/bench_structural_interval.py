@@ -120,11 +120,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="100 data sets per cell")
     args = ap.parse_args()
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True, cwd=HERE).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
+    from _stamp import commit as _commit  # benchmarks/_stamp.py (on the path when run)
+
+    commit = _commit()  # the commit that runs (before the work)
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     load0, t0 = os.getloadavg(), time.perf_counter()
     rows = []
