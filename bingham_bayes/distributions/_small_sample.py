@@ -11,8 +11,8 @@ about :math:`2/(N\kappa^2)`, :math:`\kappa = M_{xx}/m_{xx}` the reliability, so 
 standardised error is closer to a Student-t than to a normal (heavy tails, as measured:
 at reliability 0.3, N = 50 the sandwich interval covers 0.92-0.935).
 
-Rule (Satterthwaite, then exact quantiles)
-------------------------------------------
+Rule (Satterthwaite, then Welch-Satterthwaite)
+----------------------------------------------
 Treat the denominator as a scaled chi-square with matching relative variance:
 the standardised error of the coefficient of noisy regressor column j is Student-t with
 
@@ -28,20 +28,27 @@ column's own reliability is used: the smallest reliability over all directions o
 block (:math:`1 - \lambda_{\max}(\tilde m_{xx}^{-1}\bar\Sigma_{uu})`, an earlier rule)
 made two correlated regressors at reliability 0.3, N = 50 about 6 times the
 first-order width (coverage 0.99-1.00); the per-column rule is still conservative
-there (measured below).An
+there (measured below). An
 error-free coefficient j (the intercept) is its part given the noisy ones, normal with
 the first-order variance :math:`a_j = V_{jj} - b_j`, plus the propagated part
-:math:`b_j = V_{jJ}V_{JJ}^{-1}V_{Jj}`, which carries the :math:`t_{\nu_0}` tail: its
-quantile is that of :math:`\sqrt{a_j}Z + \sqrt{b_j}T_{\nu_0}` (one-dimensional
-quadrature over the t CDF, 4000 nodes). The corrected covariance is :math:`GVG`,
-:math:`G = \operatorname{diag}(g_j)`, :math:`g_j = q_j / (z_{0.975}\sqrt{V_{jj}})`
-with :math:`q_j` the 97.5 % quantile (:math:`t_{\nu_j,0.975}\sqrt{V_{jj}}` on J): its
-95 % normal interval is exactly these quantiles (at other levels it is the
-variance-scaled approximation; correlations are kept). The correction is of order
+:math:`b_j = V_{jJ}V_{JJ}^{-1}V_{Jj}`, which carries the denominator uncertainty of the
+noisy block at :math:`\nu_0 = \min_j \nu_j`. Welch-Satterthwaite's rule for a sum of a
+known and an estimated variance component gives its Student-t dof
+
+.. math:: \nu_j = \nu_0\,(a_j + b_j)^2 / b_j^2 .
+
+The corrected covariance is :math:`GVG`, :math:`G = \operatorname{diag}(g_j)`,
+:math:`g_j = t_{\nu_j,0.975}/z_{0.975}`: its 95 % normal interval is exactly the
+Student-t interval of every coefficient (at other levels it is the variance-scaled
+approximation; correlations are kept). An earlier rule took the intercept's exact
+97.5 % quantile of :math:`\sqrt{a_j}Z + \sqrt{b_j}T_{\nu_0}` instead. It over-covered
+(intercept 0.971 with per-point variances at reliability 0.3, N = 50, in the table's
+benchmark at commit 242828e): the GTLS slope's standardised error is more peaked than
+:math:`t_{\nu_0}` with the same 95 % quantile, so its convolution with the normal part
+overstated the intercept's quantile. The correction is of order
 1/(N kappa^2): it vanishes as N grows, for noise-free regressors, and is not applied
 with a Normal prior (a proper prior bounds the tails, and is fused with the
-first-order term unchanged). Deterministic; costs a few microseconds plus one
-quadrature per error-free coefficient.
+first-order term unchanged). Deterministic; costs a few microseconds.
 
 Measured
 --------
@@ -95,7 +102,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize, special, stats
+from scipy import special, stats
 
 __all__ = ["SMALL_SAMPLE_LEVEL", "corrected_covariance", "dof", "dofs", "equivalent_dofs"]
 
@@ -104,8 +111,6 @@ SMALL_SAMPLE_LEVEL = 0.95
 _Z = float(special.ndtri(0.5 + 0.5 * SMALL_SAMPLE_LEVEL))
 #: Degrees of freedom above which no correction is applied (the factor is < 1e-9 off 1).
 _NU_MAX = 1e9
-#: Nodes of the midpoint rule over the Student-t CDF (the exact-coefficient quantiles).
-_T_NODES = 4000
 
 
 def _moments(posterior, scale: float = 1.0):
@@ -217,45 +222,34 @@ def dof(posterior, *, scale: float = 1.0) -> float:
     return float(nu.min()) if nu.size else math.inf
 
 
-def _sum_quantile(a: float, b: float, nu0: float, p: float) -> float:
-    r"""Quantile ``p`` of :math:`\sqrt a\,Z + \sqrt b\,T`, Z normal, T Student-t(nu0)."""
-    u = (np.arange(_T_NODES) + 0.5) / _T_NODES  # midpoint rule in the CDF of T
-    T = stats.t.ppf(u, nu0) * math.sqrt(b)
-    sa = math.sqrt(max(a, 0.0))
-
-    def F(x):
-        if sa == 0.0:
-            return float(np.mean(T <= x)) - p
-        return float(np.mean(special.ndtr((x - T) / sa))) - p
-
-    lo = _Z * math.sqrt(a + b) * 0.5
-    hi = float(stats.t.ppf(p, nu0)) * math.sqrt(a + b) * 2.0 + 1e-300
-    return optimize.brentq(F, lo, hi, xtol=1e-12 * hi)
-
-
 def _factors(posterior, cov: np.ndarray, scale: float):
-    r"""Return (nu, g, J): the dofs of the noisy columns J, every coefficient's sd factor.
+    r"""Return (nu, g): every coefficient's Student-t dof and sd factor (module docstring).
 
-    An error-free coefficient's propagated part carries the heaviest tail of the noisy
-    block, :math:`\min_j \nu_j`.
+    ``nu[j]`` is :math:`\nu_j` on a noisy column and the Welch-Satterthwaite dof
+    :math:`\nu_0 (V_{jj}/b_j)^2` on an error-free one (``inf``: nothing corrected);
+    ``g[j] = t_{\nu_j, 0.975} / z_{0.975}``. An error-free coefficient's propagated part
+    carries the heaviest tail of the noisy block, :math:`\nu_0 = \min_j \nu_j`.
     """
+    d = np.diag(cov)
+    nu_all = np.full(d.size, math.inf)
     M, Suu, n = _moments(posterior, scale)  # once: a pass over the rows for per-row noise
     nu = _dofs(posterior, M, Suu, n)
     if not np.isfinite(nu).any():
-        return nu, np.ones(cov.shape[0]), None
+        return nu_all, np.ones(d.size)
     J = np.flatnonzero(np.diag(Suu) > 0)
+    nu_all[J] = nu
     VJ = cov[:, J]
     b = np.einsum("jk,kj->j", VJ, np.linalg.solve(cov[np.ix_(J, J)], VJ.T))
-    d = np.diag(cov)
-    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
-    g = np.ones(d.size)
-    g[J] = np.where(np.isfinite(nu), stats.t.ppf(p, np.minimum(nu, _NU_MAX)) / _Z, 1.0)
     nu0 = float(nu.min())
     for j in np.setdiff1d(np.arange(d.size), J):
         bj = float(np.clip(b[j], 0.0, d[j]))
         if bj > 0:
-            g[j] = _sum_quantile(d[j] - bj, bj, nu0, p) / (_Z * math.sqrt(d[j]))
-    return nu, g, J
+            # the normal part a_j has no denominator uncertainty: (a + b)^2 / (b^2 / nu0)
+            nu_all[j] = nu0 * (d[j] / bj) ** 2
+    nu_all = np.where(nu_all > _NU_MAX, math.inf, nu_all)
+    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
+    g = np.where(np.isfinite(nu_all), stats.t.ppf(p, np.minimum(nu_all, _NU_MAX)) / _Z, 1.0)
+    return nu_all, g
 
 
 def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
@@ -273,33 +267,19 @@ def corrected_covariance(posterior, cov: np.ndarray) -> np.ndarray:
     numpy.ndarray, shape (m, m)
         ``cov`` itself where :math:`\nu_0` is infinite.
     """
-    nu, g, _ = _factors(posterior, cov, 1.0)
+    nu, g = _factors(posterior, cov, 1.0)
     if not np.isfinite(nu).any():
         return cov
     out = cov * g[:, None] * g[None, :]
     return 0.5 * (out + out.T)
 
 
-def _dof_of_factor(g: float) -> float:
-    """Return the t dof whose 97.5 % quantile is ``g`` times the normal one (inf: g <= 1)."""
-    p = 0.5 + 0.5 * SMALL_SAMPLE_LEVEL
-    if not g * _Z > float(stats.t.ppf(p, _NU_MAX)):
-        return math.inf
-    if g * _Z >= float(stats.t.ppf(p, 1.0)):
-        return 1.0
-
-    def f(lnu):
-        return float(stats.t.ppf(p, math.exp(lnu))) - g * _Z
-
-    return math.exp(optimize.brentq(f, 0.0, math.log(_NU_MAX), xtol=1e-10))
-
-
 def equivalent_dofs(posterior, cov: np.ndarray, *, scale: float = 1.0) -> np.ndarray:
     r"""Per-coefficient Student-t dof :math:`\nu_j` of the known-scale correction.
 
-    :math:`\nu_0` (:func:`dof`) on the noisy coefficients; on an error-free one the
-    dof whose 97.5 % quantile ratio :math:`t_{\nu_j}/z` equals its factor
-    :math:`g_j` (the normal-plus-t quantile); ``inf`` where nothing is corrected.
+    Each noisy column's own :math:`\nu_j` (:func:`dofs`); on an error-free one the
+    Welch-Satterthwaite dof :math:`\nu_0 (V_{jj}/b_j)^2` (module docstring); ``inf``
+    where nothing is corrected.
 
     Parameters
     ----------
@@ -314,10 +294,4 @@ def equivalent_dofs(posterior, cov: np.ndarray, *, scale: float = 1.0) -> np.nda
     -------
     numpy.ndarray, shape (m,)
     """
-    nu, g, J = _factors(posterior, cov, scale)
-    out = np.full(cov.shape[0], math.inf)
-    if not np.isfinite(nu).any():
-        return out
-    for j in range(out.size):
-        out[j] = nu[list(J).index(j)] if j in J else _dof_of_factor(float(g[j]))
-    return out
+    return _factors(posterior, cov, scale)[0]

@@ -1,18 +1,19 @@
 """The small-sample correction of the default EIV interval (distributions/_small_sample.py).
 
-Independent checks: the degrees of freedom from the raw data by hand (centred moments,
-the noise variance, (N - m) kappa^2); the slope's sd ratio is the Student-t quantile
-ratio; the intercept's 97.5 % quantile is that of sqrt(a) Z + sqrt(b) T, computed here
-by scipy quadrature of the convolution; no correction for noise-free regressors or
-with a Normal prior; the correction tends to 1 as N grows. Statistical (slow): at
-reliability 0.3, N = 50 the default covers slope and intercept within 5 binomial SE of
-0.95 over 1000 data sets (false-failure rate about 6e-7 per coefficient); a data set whose
-GTLS estimate has no EIV interval (EIVUnavailableError) counts as a miss.
+Independent checks: the degrees of freedom from the
+raw data by hand (centred moments, the noise variance, (N - m) kappa^2); the slope's sd
+ratio is the Student-t quantile ratio; the intercept's is the t ratio at the Welch-
+Satterthwaite dof of its normal part a and its slope-propagated part b (a and b from the
+covariance by hand); no correction for noise-free regressors or with a Normal prior; the
+correction tends to 1 as N grows. Statistical (slow): at reliability 0.3, N = 50 the
+default covers slope and intercept within 5 binomial SE of 0.95 over 1000 data sets
+(false-failure rate about 6e-7 per coefficient); a data set whose GTLS estimate has no
+EIV interval (EIVUnavailableError) counts as a miss.
 """
 
 import numpy as np
 import pytest
-from scipy import integrate, optimize, special, stats
+from scipy import stats
 
 from bingham_bayes import BGTLSPosterior, EIVUnavailableError, Normal
 from bingham_bayes.approx.eiv import eiv_covariance, eiv_normal
@@ -60,7 +61,7 @@ def test_dofs_by_hand_two_noisy_regressors():
     np.testing.assert_allclose(ratio[:2], stats.t.ppf(0.975, nu) / Z975, rtol=1e-10)
 
 
-def test_slope_t_ratio_and_intercept_convolution_quantile():
+def test_slope_t_ratio_and_intercept_welch_satterthwaite_dof():
     D, V = _line(50, 0.3, 1)
     post = BGTLSPosterior.from_data(D, np.diag(V[0]), intercept=True)
     V1 = eiv_covariance(post)
@@ -69,16 +70,15 @@ def test_slope_t_ratio_and_intercept_convolution_quantile():
     assert np.isfinite(nu)
     np.testing.assert_allclose(np.sqrt(V2[0, 0] / V1[0, 0]), stats.t.ppf(0.975, nu) / Z975,
                                rtol=1e-10)
+    # the intercept: a normal part a (known) plus the slope's propagated part b (nu dof);
+    # Welch-Satterthwaite: nu_eff = (a + b)^2 / (a^2 / inf + b^2 / nu)
     b = V1[1, 0] ** 2 / V1[0, 0]
     a = V1[1, 1] - b
-
-    def cdf(q):
-        f = lambda t: stats.t.pdf(t, nu) * special.ndtr((q - np.sqrt(b) * t) / np.sqrt(a))  # noqa: E731
-        return integrate.quad(f, -np.inf, np.inf, epsabs=1e-13, epsrel=1e-12)[0]
-
-    q = optimize.brentq(lambda q: cdf(q) - 0.975, 0.1 * np.sqrt(V1[1, 1]), 20 * np.sqrt(V1[1, 1]))
-    # the midpoint rule on 4000 nodes of the t CDF: error ~1e-4 relative in the tails
-    np.testing.assert_allclose(Z975 * np.sqrt(V2[1, 1]), q, rtol=5e-4)
+    nu_eff = (a + b) ** 2 / (b**2 / nu)
+    np.testing.assert_allclose(np.sqrt(V2[1, 1] / V1[1, 1]),
+                               stats.t.ppf(0.975, nu_eff) / Z975, rtol=1e-10)
+    np.testing.assert_allclose(_small_sample.equivalent_dofs(post, V1), [nu, nu_eff],
+                               rtol=1e-10)
     # correlation kept
     np.testing.assert_allclose(V2[0, 1] / np.sqrt(V2[0, 0] * V2[1, 1]),
                                V1[0, 1] / np.sqrt(V1[0, 0] * V1[1, 1]), rtol=1e-12)
