@@ -12,6 +12,8 @@ first-order sandwich (``eiv_covariance``) on the same data. Coverage per coeffic
 Usage::
 
     python benchmarks/bench_small_sample.py [--quick]   # -> results/bench_small_sample.json
+    python benchmarks/bench_small_sample.py --reps 4000 --seed 1 \
+        --output benchmarks/results/bench_small_sample_4000.json   # a larger, independent run
     python benchmarks/bench_small_sample.py --readme    # its table into benchmarks/README.md
 """
 
@@ -117,8 +119,14 @@ def write_readme() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="100 data sets per cell")
+    ap.add_argument("--reps", type=int, default=None,
+                    help="data sets in every cell (default: the table's 1000 / 400)")
+    ap.add_argument("--seed", type=int, default=20_261_224, help="base seed (cell k: seed + k)")
+    ap.add_argument("--output", type=Path, default=OUT, help=f"JSON path (default {OUT.name})")
     ap.add_argument("--readme", action="store_true", help="only rewrite the README table")
     args = ap.parse_args()
+    if args.reps is not None and args.reps < 1:
+        ap.error(f"--reps must be a positive integer; got {args.reps}")
     if args.readme:
         write_readme()
         print(f"updated {README}")
@@ -129,7 +137,8 @@ def main() -> None:
     load0, t0 = os.getloadavg(), time.perf_counter()
     rows = []
     for k, (rel, n, noise, reps) in enumerate(CELLS):
-        r = cell(rel, n, noise, 100 if args.quick else reps, seed=20_261_224 + k)
+        reps = args.reps if args.reps is not None else (100 if args.quick else reps)
+        r = cell(rel, n, noise, reps, seed=args.seed + k)
         rows.append(r)
         print(f"reliability {rel}, N = {n}, {noise}: default "
               f"{np.round(r['coverage_default'], 3)}, first order "
@@ -140,8 +149,15 @@ def main() -> None:
             "coefficients": ["slope", "intercept"], "confidence": 0.95,
             "command": "python benchmarks/bench_small_sample.py" + (" --quick" if args.quick
                                                                    else "")}  # fmt: skip
-    OUT.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
-    print(f"wrote {OUT}")
+    if args.reps is not None:
+        meta["command"] += f" --reps {args.reps}"
+    if args.seed != 20_261_224:
+        meta["command"] += f" --seed {args.seed}"
+    if args.output != OUT:
+        meta["command"] += f" --output {args.output}"
+    meta["seed"] = args.seed
+    args.output.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {args.output}")
 
 
 if __name__ == "__main__":
