@@ -61,14 +61,19 @@ N = 50 (SE 0.007), 400 elsewhere (SE 0.011)):
 =========== ==== ====== ============== ==============
 reliability N    noise  default        first order
 =========== ==== ====== ============== ==============
-0.3         50   common 0.943, 0.946   0.922, 0.924
-0.3         50   rows   0.963, 0.971   0.940, 0.954
-0.5         50   common 0.962, 0.955   0.945, 0.950
-0.9         50   common 0.945, 0.942   0.930, 0.938
+0.3         50   common 0.943, 0.931   0.922, 0.924
+0.3         50   rows   0.963, 0.962   0.940, 0.954
+0.5         50   common 0.963, 0.955   0.945, 0.950
+0.9         50   common 0.945, 0.940   0.930, 0.938
 0.3         500  common 0.945, 0.945   0.940, 0.938
-0.5         200  rows   0.942, 0.938   0.935, 0.935
+0.5         200  rows   0.943, 0.935   0.935, 0.935
 0.9         500  rows   0.945, 0.932   0.945, 0.932
 =========== ==== ====== ============== ==============
+
+A larger, independent run of the two reliability-0.3, N = 50 cells (4000 data sets
+each, SE 0.0034; ``python benchmarks/bench_small_sample.py --reps 4000 --seed 1
+--output benchmarks/results/bench_small_sample_4000.json``): 0.951, 0.945 (common;
+first order 0.929, 0.938) and 0.951, 0.947 (rows; first order 0.930, 0.942).
 
 Two correlated regressors (the calibration map, ``python -m papers.thesis calibration``:
 ``y = 1.5 x1 - 0.7 x2 + 0.5``, correlation 0.5, error-free intercept, 400 data sets per
@@ -80,17 +85,10 @@ dof falls to its floor in many data sets; at reliability 0.5, N = 50 0.96 / 0.96
 structural reference (``interval(method="structural")``) covers 0.97 / 0.92 / 0.99 with
 0.61-0.64.
 
-It is least exact for per-point variances at low reliability and small N, where the
-first-order intercept interval is already conservative (0.954) and the correction
-takes it to 0.971. In that cell 3 of the 1000 data sets have no EIV interval at all
-(the flat-prior GTLS estimate runs off to infinity: ``EIVUnavailableError``); the
-coverage is over the other 997 (0.960 / 0.968 counting them as misses). The excess
-there is not the correction's dof: on 1000 other data sets of that cell (0.955 / 0.962
-corrected, 0.937 / 0.954 first order) multiplying :math:`\nu_0` by 1.5-4 moves the
-intercept only to 0.960-0.958 (slope 0.947-0.941), and an effective
-:math:`N_{\rm eff} = (\sum v_i)^2/\sum v_i^2` of the weights would lower
-:math:`\nu_0` (wider still); the per-point first-order intercept interval is itself
-conservative.
+With per-point variances at reliability 0.3, N = 50 a few data sets (3 of 1000) have no
+EIV interval at all (the flat-prior GTLS estimate runs off to infinity:
+``EIVUnavailableError``); the coverage is over the others (0.960, 0.959 counting them as
+misses).
 
 With an unknown noise scale (``noise_scale``) the same correction, at the noise
 :math:`\hat c\Sigma`, is expressed per coefficient as a Student-t dof

@@ -1314,9 +1314,10 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             uncertainty of the hidden true regressors that the kernel's curvature
             misses; without a Normal prior its tails get a small-sample correction
             (Student-t on each noisy-regressor coefficient with (N - m) kappa_j^2
-            degrees of freedom, kappa_j its column's estimated reliability;
+            degrees of freedom, kappa_j its column's estimated reliability, and
+            Welch-Satterthwaite's dof on an error-free one such as the intercept;
             reliability 0.3, N = 50, line with intercept: slope / intercept 0.943 /
-            0.946, per-point variances 0.963 / 0.971, ``benchmarks/bench_small_sample.py``;
+            0.931, per-point variances 0.963 / 0.962, ``benchmarks/bench_small_sample.py``;
             two correlated regressors, the calibration map: 0.97 / 0.97 / 1.00 at
             reliability 0.3, N = 50, where it is conservative, widths about 2.7 times
             the first order's, and 0.94-0.98 elsewhere; ``method="structural"`` is the

@@ -59,8 +59,8 @@ Without a Normal prior the small-sample correction of the known-scale default
 (``_small_sample``: the uncertain denominator :math:`\hat M_{xx}` of the noisy
 coefficients) is composed with it. Rule: each coefficient's known-scale correction,
 evaluated at the noise :math:`\hat c\Sigma`, is a Student-t dof :math:`\nu_j`
-(:math:`\nu_0 = \max(1, (N - m)\hat\kappa_+^2)` on the noisy coefficients; on an
-error-free one the dof whose 97.5 % quantile matches its normal-plus-t quantile;
+(:math:`\max(1, (N - m)\hat\kappa_{j+}^2)` on each noisy coefficient; on an
+error-free one the Welch-Satterthwaite dof of its normal and propagated parts;
 :math:`\infty` where nothing is corrected), and the interval uses
 :math:`t_\nu` quantiles with
 
@@ -68,7 +68,7 @@ error-free one the dof whose 97.5 % quantile matches its normal-plus-t quantile;
 
 Satterthwaite's rule for a ratio over the product of two independent scaled
 chi-square denominators (their relative variances :math:`2/\nu` add, to first
-order). Deterministic; one quadrature and one root per error-free coefficient. With a
+order). Deterministic, closed form. With a
 Normal prior the correction is not applied (as for the known scale), so there
 :math:`\nu = \nu_c`.
 """
