@@ -32,6 +32,14 @@ parametric bootstrap from the fitted model:
   :math:`\hat D^T Z = R^T A` and :math:`Z^T Z = A^T A + W`, :math:`A` an
   (m+1) x (m+1) standard normal matrix and :math:`W \sim \text{Wishart}(N-m-1, I)`
   independent, so one replicate costs O((m+1)^3) whatever N;
+* with per-row covariances each replicate is refitted as the data's statistic is found:
+  at small N and low reliability Q has several local minima, so Newton starts from the
+  data's MAP and from the replicate's own GTLS start with the mean covariance (the
+  posterior's MAP start) and the lower minimum is kept; a replicate whose flat-prior
+  posterior has no finite mode is left out, as the fit check of such data raises (the
+  null is conditioned on a finite mode). From the data's MAP alone, 13 of 40
+  replicates of a reliability-0.3, N = 20 fit ended in a higher local minimum
+  (``tests/distributions/test_fit_check.py``);
 * the p-value comes from the scaled chi-square :math:`a\chi^2_\nu` whose mean and
   variance match the replicates' (two-moment matching; smooth in the tails, where a
   plain bootstrap count cannot reach 1e-3 with a few hundred replicates).
@@ -138,7 +146,8 @@ class FitCheck:
         ``"chi2"`` (:math:`\chi^2_{dof}`) or ``"bootstrap"`` (scaled chi-square matched
         to a parametric bootstrap of the fitted model).
     size : int
-        Bootstrap replicates (0 for ``"chi2"``).
+        Bootstrap replicates used (0 for ``"chi2"``; with per-row noise those of the
+        requested number that have a finite mode, as the statistic of the data must).
     null_mean, null_dof : float
         Mean of the null law and its (effective) degrees of freedom :math:`\nu`
         (``dof`` for ``"chi2"``).
@@ -475,6 +484,12 @@ def _bootstrap_rows(d: _Data, theta: np.ndarray, size: int, rng: np.random.Gener
         nb = min(chunk, size - b0)
         E = np.einsum("nij,bnj->bni", L, rng.standard_normal((nb,) + D.shape))
         out[b0 : b0 + nb] = _qmin_rows_batch(d.family, Dhat[None] + E, S, theta)
+    out = out[np.isfinite(out)]  # replicates with a finite mode, as the data's statistic
+    if out.size < min(20, size):
+        raise ValueError(
+            f"the bootstrap null could not be formed: {size - out.size} of {size} "
+            "replicates of the fitted model have no finite mode; use null='chi2'"
+        )
     return out
 
 
@@ -499,17 +514,16 @@ def _q_rows_derivs(theta: np.ndarray, D: np.ndarray, S: np.ndarray):
     return q, grad, hess
 
 
-def _qmin_rows_batch(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray,
-                     steps: int = 30):
-    """Minimum of Q for each data set of a batch: vectorised Newton from ``theta0``.
+def _newton_batch(D: np.ndarray, S: np.ndarray, th: np.ndarray, steps: int = 30):
+    """Plain Newton on Q for each data set of a batch from ``th`` (B, m).
 
-    Data sets whose Newton iteration does not settle (a non-positive-definite
-    Hessian, or no convergence) are refitted one by one with the damped Newton of
-    the posterior.
+    Returns (q, theta, converged); a data set whose Hessian is not positive definite on
+    the way, or that does not settle, is not converged.
     """
-    B, m = D.shape[0], theta0.shape[0]
-    th = np.broadcast_to(theta0, (B, m)).copy()
-    ok = np.ones(B, dtype=bool)
+    th = th.copy()
+    B = th.shape[0]
+    ok = np.all(np.isfinite(th), axis=1)
+    th[~ok] = 0.0
     q_old = np.full(B, np.inf)
     for _ in range(steps):
         q, g, h = _q_rows_derivs(th, D, S)
@@ -527,8 +541,56 @@ def _qmin_rows_batch(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray,
             break
     q = _q_rows_derivs(th, D, S)[0]
     conv = ok & (np.abs(q_old - q) <= 1e-9 * np.maximum(q, 1.0))
-    for b in np.flatnonzero(~conv):
-        q[b] = _qmin_rows(family, D[b], S, theta0=theta0)[0]
+    return q, th, conv
+
+
+def _own_starts(D: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Each data set's own GTLS start with the mean covariance, as the posterior's MAP.
+
+    ``nan`` where the smallest generalized eigenvector has a zero last entry.
+    """
+    B, N, n = D.shape
+    Sb = S.mean(axis=0)
+    out = np.full((B, n - 1), np.nan)
+    for b in range(B):
+        try:
+            t = _linalg.min_generalized_eig(D[b].T @ D[b], Sb).vector
+        except np.linalg.LinAlgError:
+            continue
+        if t[-1] != 0.0:
+            out[b] = -t[:-1] / t[-1]
+    return out
+
+
+def _qmin_rows_batch(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray,
+                     steps: int = 30):
+    """Minimum of Q for each data set of a batch, as the data's own statistic is found.
+
+    Q has several local minima at low reliability and small N, so each data set is
+    solved by Newton from two starts, the data's MAP ``theta0`` and its own GTLS start
+    with the mean covariance (the posterior's MAP start), and the lower minimum is
+    kept; a data set where neither settles is solved by the posterior's own MAP
+    procedure. A data set whose flat-prior kernel is as high at infinity as at that
+    minimum (no finite mode: the fit check of such data raises) is ``nan``, so the
+    bootstrap null is conditioned on a finite mode, as the statistic is.
+    """
+    B, m = D.shape[0], theta0.shape[0]
+    q1, th1, c1 = _newton_batch(D, S, np.broadcast_to(theta0, (B, m)), steps)
+    q2, th2, c2 = _newton_batch(D, S, _own_starts(D, S), steps)
+    q1 = np.where(c1, q1, np.inf)
+    q2 = np.where(c2, q2, np.inf)
+    second = q2 < q1
+    q = np.where(second, q2, q1)
+    th = np.where(second[:, None], th2, th1)
+    for b in np.flatnonzero(~np.isfinite(q)):
+        try:
+            q[b], th[b] = _qmin_rows(family, D[b], S)
+        except ValueError:  # no finite mode, or no GTLS start: as the data's check raises
+            q[b] = np.nan
+    w = np.ones(D.shape[1])
+    for b in np.flatnonzero(np.isfinite(q)):
+        if _linalg.rows_infinite_mode(th[b], -0.5 * float(q[b]), D[b], S, w) is not None:
+            q[b] = np.nan
     return q
 
 
@@ -597,8 +659,8 @@ def fit_check(
             B = 400 if size is None else size
             sims = _bootstrap_gram(d, _linalg.extend(theta), B, gen)
         else:
-            B = 400 if size is None else size
-            sims = _bootstrap_rows(d, theta, B, gen)
+            sims = _bootstrap_rows(d, theta, 400 if size is None else size, gen)
+            B = int(sims.size)  # those with a finite mode
         lo, hi, mu, nu = _scaled_chi2_p(q, sims)
     p = min(1.0, 2.0 * min(lo, hi))
     return FitCheck(

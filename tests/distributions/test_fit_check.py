@@ -175,6 +175,49 @@ def test_pvalues_are_uniform(n, rel, rows):
     assert stats.kstest(p, "uniform").pvalue > ALPHA
 
 
+def _sphere_minimum(D, S):
+    """Global minimum of sum (d_i't)^2 / t'S_i t: a grid on the sphere, then a simplex in theta."""
+    a, b = np.meshgrid(np.linspace(0.0, np.pi, 91), np.linspace(0.0, 2 * np.pi, 180))
+    T = np.stack([np.sin(a) * np.cos(b), np.sin(a) * np.sin(b), np.cos(a)], -1).reshape(-1, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vals = np.sum((T @ D.T) ** 2 / np.einsum("ki,nij,kj->kn", T, S, T), axis=1)
+    best = np.inf
+    for k in np.argsort(np.where(np.isfinite(vals), vals, np.inf))[:5]:
+        if T[k, 2] == 0.0:
+            continue
+        r = optimize.minimize(lambda th: _direct_q(D, S, th), -T[k, :2] / T[k, 2],
+                              method="Nelder-Mead",
+                              options={"xatol": 1e-12, "fatol": 1e-13, "maxiter": 20000})
+        best = min(best, r.fun)
+    return best
+
+
+def test_rows_bootstrap_replicates_reach_the_global_minimum():
+    # At reliability 0.3, N = 20 the replicates' Q has several local minima: each
+    # replicate's statistic must be the global one (as the data's own MAP finds it), or
+    # nan where its flat-prior posterior has no finite mode (its fit check raises)
+    rng = np.random.default_rng(3)
+    D, rv = _line(20, 0.3, rng, rows=True)
+    post = BGTLSPosterior.from_data(D, row_var=rv, intercept=True)
+    d = F._ingredients(post)
+    q0, th0 = F._minimum(d)
+    t = np.append(th0, -1.0)
+    St = np.einsum("nij,j->ni", d.S, t)
+    Dhat = d.D - St * ((d.D @ t) / (St @ t))[:, None]
+    sd = np.sqrt(np.einsum("nii->ni", d.S))
+    Ds = Dhat[None] + sd[None] * np.random.default_rng(1).standard_normal((40,) + d.D.shape)
+    q = F._qmin_rows_batch(d.family, Ds, d.S, th0)
+    for k in range(40):
+        if np.isnan(q[k]):
+            with pytest.raises(ValueError, match="no finite mode"):
+                BGTLSPosterior.from_data(Ds[k][:, [0, 2]], row_var=rv, intercept=True).map()
+            continue
+        # never above an independent global search (which can miss a narrow minimum
+        # near a vertical line, so it bounds from above only); the single start from the
+        # data's MAP ends above it in 13 of these 40 replicates
+        assert q[k] <= _sphere_minimum(Ds[k], d.S) * (1 + 1e-6) + 1e-8, k
+
+
 def test_btls_small_n_bootstrap_pvalues_uniform():
     rng = np.random.default_rng(8)
     p = []
