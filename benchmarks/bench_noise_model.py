@@ -14,9 +14,11 @@ Parts (each its own JSON block):
   sets per cell (N = 500 at reliability 0.5 and 0.9, N = 10 at 0.9), the fraction of
   two-sided p-values below 0.05 and below 1e-3, and the rate of the
   ``NoiseModelWarning`` of the first ``map()`` (its false-alarm rate).
-* ``nulls``: where the chi-square law is not right (common ``Sigma``, small N, low
-  reliability: N = 10 at 0.5, N = 20 and 50 at 0.3): KS uniformity of the lower-tail
-  p-value with ``null="chi2"`` and with ``null="bootstrap"`` on the same data sets.
+* ``nulls``: where the chi-square law is not right (small N, low reliability: common
+  ``Sigma`` at N = 10 and reliability 0.5, common ``Sigma`` and per-point variances at
+  N = 20 and 50 and reliability 0.3): KS uniformity of the lower-tail p-value with
+  ``null="chi2"`` and with ``null="bootstrap"`` on the same data sets (a data set whose
+  flat-prior posterior has no finite mode has no fit check and is counted apart).
 * ``mistake``: standard deviations given as variances (sx, sy uniform in 0.2-0.3 per
   point, N = 50, line with intercept, ``row_var=[sx, sy]`` instead of
   ``[sx**2, sy**2]``), 200 data sets: the fraction of first ``map()`` calls that warn,
@@ -136,19 +138,32 @@ def part_pvalues(reps: int, rng: np.random.Generator) -> list[dict]:
     return out
 
 
-NULL_CELLS = ((10, 0.5), (20, 0.3), (50, 0.3))
+NULL_CELLS = (
+    ("BGTLS common", 10, 0.5),
+    ("BGTLS common", 20, 0.3),
+    ("BGTLS common", 50, 0.3),
+    ("BGTLS rows", 20, 0.3),
+    ("BGTLS rows", 50, 0.3),
+)
 
 
 def part_nulls(reps: int, rng: np.random.Generator) -> list[dict]:
     out = []
-    for n, rel in NULL_CELLS:
+    for variant, n, rel in NULL_CELLS:
         t0 = time.perf_counter()
         p = {"chi2": [], "bootstrap": []}
+        no_mode = 0
         for _ in range(reps):
-            post = _data("BGTLS common", n, rel, rng)()
-            for null in p:
-                p[null].append(post.fit_check(null=null).pvalue_lower)
-        row = {"N": n, "reliability": rel, "reps": reps, "seconds": time.perf_counter() - t0}
+            post = _data(variant, n, rel, rng)()
+            try:
+                fcs = {null: post.fit_check(null=null) for null in p}
+            except ValueError:  # no finite mode: the check raises (no statistic)
+                no_mode += 1
+                continue
+            for null, fc in fcs.items():
+                p[null].append(fc.pvalue_lower)
+        row = {"variant": variant, "N": n, "reliability": rel, "reps": reps,
+               "no_finite_mode": no_mode, "seconds": time.perf_counter() - t0}  # fmt: skip
         for null, v in p.items():
             row[f"ks_pvalue_{null}"] = float(stats.kstest(v, "uniform").pvalue)
             row[f"frac_lower_below_0.025_{null}"] = float(np.mean(np.array(v) < 0.025))
@@ -220,9 +235,11 @@ def acceptance(d: dict) -> dict:
         acc["pvalues_uniform_ks_p_min"] = min(c["ks_pvalue"] for c in d["pvalues"])
         acc["false_alarm_rate_max"] = max(c["warning_rate"] for c in d["pvalues"])
     if "nulls" in d:
-        acc["bootstrap_ks_p_min_where_chi2_is_not"] = min(
-            c["ks_pvalue_bootstrap"] for c in d["nulls"]
-        )
+        for variant in sorted({c.get("variant", "BGTLS common") for c in d["nulls"]}):
+            acc[f"bootstrap_ks_p_min_where_chi2_is_not, {variant}"] = min(
+                c["ks_pvalue_bootstrap"] for c in d["nulls"]
+                if c.get("variant", "BGTLS common") == variant
+            )
     if "mistake" in d:
         m = d["mistake"]
         acc["mistake_flagged_ge_0.99"] = m["sd given as variance"] >= 0.99
@@ -260,16 +277,18 @@ def table(d: dict) -> str:
         lines.append(f"\n({d['pvalues'][0]['reps']} data sets per cell.)\n")
     if "nulls" in d:
         lines += [
-            "Where the chi-square law is not right (common Sigma, small N, low reliability): "
+            "Where the chi-square law is not right (small N, low reliability): "
             "KS p-value of uniformity, and the fractions of lower / upper one-sided p-values "
             "below 0.025 (0.025 each when right):",
             "",
-            "| N | reliability | KS p, chi2 | KS p, bootstrap | tails, chi2 | tails, bootstrap |",
-            "|---|---|---|---|---|---|",
+            "| posterior | N | reliability | KS p, chi2 | KS p, bootstrap | tails, chi2 "
+            "| tails, bootstrap |",
+            "|---|---|---|---|---|---|---|",
         ]
         for c in d["nulls"]:
             lines.append(
-                f"| {c['N']} | {c['reliability']} | {c['ks_pvalue_chi2']:.2g} | "
+                f"| {c.get('variant', 'BGTLS common')} | {c['N']} | {c['reliability']} | "
+                f"{c['ks_pvalue_chi2']:.2g} | "
                 f"{c['ks_pvalue_bootstrap']:.3f} | {c['frac_lower_below_0.025_chi2']:.3f} / "
                 f"{c['frac_upper_below_0.025_chi2']:.3f} | "
                 f"{c['frac_lower_below_0.025_bootstrap']:.3f} / "
