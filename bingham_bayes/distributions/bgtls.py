@@ -1318,8 +1318,8 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
             Welch-Satterthwaite's dof on an error-free one such as the intercept;
             reliability 0.3, N = 50, line with intercept: slope / intercept 0.943 /
             0.931, per-point variances 0.963 / 0.962, ``benchmarks/bench_small_sample.py``;
-            two correlated regressors, the calibration map: 0.97 / 0.97 / 1.00 at
-            reliability 0.3, N = 50, where it is conservative, widths about 2.7 times
+            two correlated regressors, the calibration map: 0.97 / 0.97 / 0.99 at
+            reliability 0.3, N = 50, where it is conservative, slope widths about 2.7 times
             the first order's, and 0.94-0.98 elsewhere; ``method="structural"`` is the
             better interval at low reliability and small N);
             deterministic, cheap after the MAP. ``"exact"`` (noise-free
@@ -1431,9 +1431,9 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
           intercept, N = 50, flat prior, paired with the default on the same data
           (``python benchmarks/bench_structural_interval.py``, 4,000 draws): coverage
           [slope, intercept] 0.954, 0.950 (common ``Sigma``, 1000 data sets; default
-          0.943, 0.946) and 0.953, 0.961 (per-point sd factors 0.5-1.5; default 0.963,
-          0.971) at reliability 0.3; 0.922, 0.938 (common, 400 data sets; default
-          0.945, 0.943) and 0.953, 0.948 (per-point) at reliability 0.9. Its sampler
+          0.943, 0.931) and 0.953, 0.961 (per-point sd factors 0.5-1.5; default 0.963,
+          0.962) at reliability 0.3; 0.922, 0.938 (common, 400 data sets; default
+          0.945, 0.940) and 0.953, 0.948 (per-point) at reliability 0.9. Its sampler
           never warned there. It is a different model (the true regressors a Gaussian
           sample), so with regressors far from Gaussian (a design on a grid, clusters)
           its coverage is not measured.
