@@ -27,19 +27,24 @@ parametric bootstrap from the fitted model:
   :math:`\hat d_i = d_i - \Sigma_i \hat t\, r_i / s_i` (the ML estimates of the
   functional model), and replicate data :math:`D^* = \hat D + E^*`,
   :math:`e_i^* \sim \mathcal N(0, \Sigma_i)`, are refitted;
-* with a common :math:`\Sigma` only :math:`D^{*T}D^*` matters; it is drawn exactly
-  without the rows: with :math:`\hat D = U R` (:math:`U` orthonormal, N x (m+1)),
+* with a common :math:`\Sigma` only :math:`D^{*T}D^*` matters. The projections carry
+  the noise :math:`P e_i` (:math:`P = I - \Sigma\hat t\hat t^T/\hat s`), so their Gram
+  matrix less its expected noise moment :math:`(N - m) P\Sigma P^T` is the replicates'
+  true-row Gram matrix (their reliability that of the data, not inflated); it is
+  drawn exactly without the rows: with :math:`\hat D = U R` (:math:`U` orthonormal, N x (m+1)),
   :math:`\hat D^T Z = R^T A` and :math:`Z^T Z = A^T A + W`, :math:`A` an
   (m+1) x (m+1) standard normal matrix and :math:`W \sim \text{Wishart}(N-m-1, I)`
   independent, so one replicate costs O((m+1)^3) whatever N;
-* with per-row covariances each replicate is refitted as the data's statistic is found:
-  at small N and low reliability Q has several local minima, so Newton starts from the
-  data's MAP and from the replicate's own GTLS start with the mean covariance (the
-  posterior's MAP start) and the lower minimum is kept; a replicate whose flat-prior
-  posterior has no finite mode is left out, as the fit check of such data raises (the
-  null is conditioned on a finite mode). From the data's MAP alone, 13 of 40
-  replicates of a reliability-0.3, N = 20 fit ended in a higher local minimum
-  (``tests/distributions/test_fit_check.py``);
+* with per-row covariances the draw is that of the homoscedastic equivalent at the
+  MAP's weights :math:`w_i = 1/s_i`: rows scaled by :math:`\sqrt{w_i/\bar w}`, common
+  covariance :math:`\bar\Sigma = \sum_i w_i\Sigma_i / \sum_i w_i`. Its statistic
+  :math:`t^T \tilde D^T\tilde D t / t^T\bar\Sigma t` equals :math:`Q(\hat\theta)` at
+  the MAP, and for covariances proportional to one matrix (:math:`\Sigma_i = c_i\Sigma`)
+  it equals :math:`Q(\theta)` everywhere, so there the reduction is exact; otherwise
+  it is first order in how far the weights vary with :math:`\theta`. It replaced a
+  bootstrap of the rows themselves, which kept the projections' inflated spread (its
+  replicates have a higher reliability than the data) and was not calibrated at low
+  reliability and small N;
 * the p-value comes from the scaled chi-square :math:`a\chi^2_\nu` whose mean and
   variance match the replicates' (two-moment matching; smooth in the tails, where a
   plain bootstrap count cannot reach 1e-3 with a few hundred replicates).
@@ -146,8 +151,7 @@ class FitCheck:
         ``"chi2"`` (:math:`\chi^2_{dof}`) or ``"bootstrap"`` (scaled chi-square matched
         to a parametric bootstrap of the fitted model).
     size : int
-        Bootstrap replicates used (0 for ``"chi2"``; with per-row noise those of the
-        requested number that have a finite mode, as the statistic of the data must).
+        Bootstrap replicates (0 for ``"chi2"``).
     null_mean, null_dof : float
         Mean of the null law and its (effective) degrees of freedom :math:`\nu`
         (``dof`` for ``"chi2"``).
@@ -332,25 +336,17 @@ def _qmin_gram(M: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return val[..., 0], t
 
 
-def _qmin_rows(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray | None = None):
-    """Minimum of sum r_i^2 / s_i over theta for per-row covariances (damped Newton).
+def _qmin_rows(family, D: np.ndarray, S: np.ndarray):
+    """Minimum of sum r_i^2 / s_i over theta for per-row covariances.
 
-    ``family`` is the posterior class (``BGTLSPosterior``) whose MAP solver is used.
+    ``family`` is the posterior class (``BGTLSPosterior``) whose flat-prior MAP solver is
+    used (it raises where there is no finite mode).
     """
     N = D.shape[0]
-    twin = family._from_rows(
-        D, S, np.ones(N), prior=None, n=N, neff=float(N), forgetting=1.0
-    )
+    twin = family._from_rows(D, S, np.ones(N), prior=None, n=N, neff=float(N), forgetting=1.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        if theta0 is None:
-            th = twin._map
-        else:
-
-            def fun(x):
-                return tuple(np.asarray(v) for v in twin._derivs(x, 2))
-
-            th = _linalg.damped_newton(fun, np.asarray(theta0, float)).x
+        th = twin._map
     q = -2.0 * float(twin._derivs(th, 0)[0])
     return q, th
 
@@ -472,126 +468,22 @@ def _bootstrap_gram(d: _Data, t: np.ndarray, size: int, rng: np.random.Generator
 
 
 def _bootstrap_rows(d: _Data, theta: np.ndarray, size: int, rng: np.random.Generator):
-    D, S = d.D, d.S
+    r"""Per-row noise: the common-``Sigma`` draw of the homoscedastic equivalent.
+
+    At the MAP's weights :math:`w_i = 1 / t^T\Sigma_i t` (module docstring).
+    """
     t = _linalg.extend(theta)
-    St = np.einsum("nij,j->ni", S, t)
-    s = St @ t
-    Dhat = D - St * ((D @ t) / s)[:, None]
-    L = np.stack([_psd_sqrt(Si) for Si in S])
-    out = np.empty(size)
-    chunk = max(1, 200_000 // max(D.size, 1))
-    for b0 in range(0, size, chunk):
-        nb = min(chunk, size - b0)
-        E = np.einsum("nij,bnj->bni", L, rng.standard_normal((nb,) + D.shape))
-        out[b0 : b0 + nb] = _qmin_rows_batch(d.family, Dhat[None] + E, S, theta)
-    out = out[np.isfinite(out)]  # replicates with a finite mode, as the data's statistic
-    if out.size < min(20, size):
+    s = np.einsum("i,nij,j->n", t, d.S, t)
+    if not np.all(np.isfinite(s) & (s > 0)):
         raise ValueError(
-            f"the bootstrap null could not be formed: {size - out.size} of {size} "
-            "replicates of the fitted model have no finite mode; use null='chi2'"
+            "the bootstrap null needs every row to be noisy in the fitted direction "
+            "(t' Sigma_i t > 0); use null='chi2'"
         )
-    return out
-
-
-def _q_rows_derivs(theta: np.ndarray, D: np.ndarray, S: np.ndarray):
-    """Q, gradient, Hessian for a batch of data sets ``D`` (B, N, n) at ``theta`` (B, m)."""
-    t = _linalg.extend(theta)  # (B, n)
-    St = np.einsum("nij,bj->bni", S, t)  # (B, N, n)
-    s = np.einsum("bni,bi->bn", St, t)
-    r = np.einsum("bni,bi->bn", D, t)
-    x, g = D[..., :-1], St[..., :-1]
-    u = r / s
-    q = np.sum(r * u, axis=1)
-    grad = 2.0 * np.einsum("bn,bni->bi", u, x) - 2.0 * np.einsum("bn,bni->bi", u * u, g)
-    w1 = 1.0 / s
-    hess = (
-        2.0 * np.einsum("bn,bni,bnj->bij", w1, x, x)
-        - 4.0 * np.einsum("bn,bni,bnj->bij", u / s, x, g)
-        - 4.0 * np.einsum("bn,bni,bnj->bij", u / s, g, x)
-        + 8.0 * np.einsum("bn,bni,bnj->bij", u * u / s, g, g)
-        - 2.0 * np.einsum("bn,nij->bij", u * u, S[:, :-1, :-1])
-    )
-    return q, grad, hess
-
-
-def _newton_batch(D: np.ndarray, S: np.ndarray, th: np.ndarray, steps: int = 30):
-    """Plain Newton on Q for each data set of a batch from ``th`` (B, m).
-
-    Returns (q, theta, converged); a data set whose Hessian is not positive definite on
-    the way, or that does not settle, is not converged.
-    """
-    th = th.copy()
-    B = th.shape[0]
-    ok = np.all(np.isfinite(th), axis=1)
-    th[~ok] = 0.0
-    q_old = np.full(B, np.inf)
-    for _ in range(steps):
-        q, g, h = _q_rows_derivs(th, D, S)
-        try:
-            step = np.linalg.solve(h, g[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            ok[:] = False
-            break
-        pd = np.all(np.linalg.eigvalsh(h) > 0, axis=1)
-        ok &= pd & np.isfinite(q)
-        th = np.where(ok[:, None], th - step, th)
-        done = np.abs(q_old - q) <= 1e-12 * np.maximum(q, 1.0)
-        q_old = q
-        if np.all(done | ~ok):
-            break
-    q = _q_rows_derivs(th, D, S)[0]
-    conv = ok & (np.abs(q_old - q) <= 1e-9 * np.maximum(q, 1.0))
-    return q, th, conv
-
-
-def _own_starts(D: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """Each data set's own GTLS start with the mean covariance, as the posterior's MAP.
-
-    ``nan`` where the smallest generalized eigenvector has a zero last entry.
-    """
-    B, N, n = D.shape
-    Sb = S.mean(axis=0)
-    out = np.full((B, n - 1), np.nan)
-    for b in range(B):
-        try:
-            t = _linalg.min_generalized_eig(D[b].T @ D[b], Sb).vector
-        except np.linalg.LinAlgError:
-            continue
-        if t[-1] != 0.0:
-            out[b] = -t[:-1] / t[-1]
-    return out
-
-
-def _qmin_rows_batch(family, D: np.ndarray, S: np.ndarray, theta0: np.ndarray,
-                     steps: int = 30):
-    """Minimum of Q for each data set of a batch, as the data's own statistic is found.
-
-    Q has several local minima at low reliability and small N, so each data set is
-    solved by Newton from two starts, the data's MAP ``theta0`` and its own GTLS start
-    with the mean covariance (the posterior's MAP start), and the lower minimum is
-    kept; a data set where neither settles is solved by the posterior's own MAP
-    procedure. A data set whose flat-prior kernel is as high at infinity as at that
-    minimum (no finite mode: the fit check of such data raises) is ``nan``, so the
-    bootstrap null is conditioned on a finite mode, as the statistic is.
-    """
-    B, m = D.shape[0], theta0.shape[0]
-    q1, th1, c1 = _newton_batch(D, S, np.broadcast_to(theta0, (B, m)), steps)
-    q2, th2, c2 = _newton_batch(D, S, _own_starts(D, S), steps)
-    q1 = np.where(c1, q1, np.inf)
-    q2 = np.where(c2, q2, np.inf)
-    second = q2 < q1
-    q = np.where(second, q2, q1)
-    th = np.where(second[:, None], th2, th1)
-    for b in np.flatnonzero(~np.isfinite(q)):
-        try:
-            q[b], th[b] = _qmin_rows(family, D[b], S)
-        except ValueError:  # no finite mode, or no GTLS start: as the data's check raises
-            q[b] = np.nan
-    w = np.ones(D.shape[1])
-    for b in np.flatnonzero(np.isfinite(q)):
-        if _linalg.rows_infinite_mode(th[b], -0.5 * float(q[b]), D[b], S, w) is not None:
-            q[b] = np.nan
-    return q
+    w = 1.0 / s
+    Sb = np.einsum("n,nij->ij", w, d.S) / float(w.sum())
+    M = (d.D * (w / w.mean())[:, None]).T @ d.D
+    eq = _Data(kind="gram", m=d.m, n=d.n, M=0.5 * (M + M.T), Sigma=0.5 * (Sb + Sb.T))
+    return _bootstrap_gram(eq, t, size, rng)
 
 
 def _scaled_chi2_p(q: float, sims: np.ndarray) -> tuple[float, float, float, float]:
@@ -659,8 +551,8 @@ def fit_check(
             B = 400 if size is None else size
             sims = _bootstrap_gram(d, _linalg.extend(theta), B, gen)
         else:
-            sims = _bootstrap_rows(d, theta, 400 if size is None else size, gen)
-            B = int(sims.size)  # those with a finite mode
+            B = 400 if size is None else size
+            sims = _bootstrap_rows(d, theta, B, gen)
         lo, hi, mu, nu = _scaled_chi2_p(q, sims)
     p = min(1.0, 2.0 * min(lo, hi))
     return FitCheck(

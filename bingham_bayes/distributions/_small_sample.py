@@ -81,9 +81,9 @@ cell, coverage [x1, x2, intercept] with median |err| / sd, 0.674 when calibrated
 reliability 0.3, N = 50 0.97 / 0.97 / 0.99 (0.19 / 0.20 / 0.45; first order 0.93 /
 0.93 / 0.98 with 0.53), conservative: the per-column reliability is itself noisy at
 N = 50 and the dof falls to its floor in many data sets; at reliability 0.5, N = 50
-0.96 / 0.96 / 0.98 (0.48 / 0.48 / 0.60); 0.94-0.98 in every other cell of reliability 0.3-0.9 by N = 50-2000. There the
-structural reference (``interval(method="structural")``) covers 0.97 / 0.92 / 0.99 with
-0.61-0.64.
+0.96 / 0.96 / 0.98 (0.48 / 0.48 / 0.60); 0.94-0.98 in every other cell of reliability
+0.3-0.9 by N = 50-2000. There the structural reference
+(``interval(method="structural")``) covers 0.97 / 0.92 / 0.99 with 0.61-0.64.
 
 With per-point variances at reliability 0.3, N = 50 a few data sets (3 of 1000) have no
 EIV interval at all (the flat-prior GTLS estimate runs off to infinity:

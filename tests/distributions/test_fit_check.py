@@ -3,8 +3,9 @@
 Independent checks: the statistic against a direct residual sum at an independently
 computed minimiser (``gtls`` / ``scipy.optimize``), the exact chi-square law for
 noise-free regressors, the O(1) bootstrap draw of ``D*'D*`` against simulating the rows,
-and the uniformity of the p-values (Kolmogorov-Smirnov at alpha = 1e-3: false-failure
-rate 0.1 % per test).
+the per-row bootstrap against the common-Sigma check of the scaled rows where that
+reduction is exact (proportional covariances), and the uniformity of the p-values
+(Kolmogorov-Smirnov at alpha = 1e-3: false-failure rate 0.1 % per test).
 """
 
 from __future__ import annotations
@@ -156,11 +157,18 @@ def test_bootstrap_gram_draw_matches_row_simulation():
 
 @pytest.mark.parametrize(
     ("n", "rel", "rows"),
-    [(300, 0.5, False), (10, 0.5, False), (20, 0.3, False), (10, 0.9, True), (300, 0.5, True)],
+    [
+        (300, 0.5, False),
+        (10, 0.5, False),
+        (20, 0.3, False),
+        (10, 0.9, True),
+        (20, 0.3, True),
+        (300, 0.5, True),
+    ],
 )
 def test_pvalues_are_uniform(n, rel, rows):
     rng = np.random.default_rng(7 + n)
-    reps = 150 if rows and n < 100 else 300
+    reps = 300
     p = []
     for _ in range(reps):
         D, S = _line(n, rel, rng, rows=rows)
@@ -169,53 +177,38 @@ def test_pvalues_are_uniform(n, rel, rows):
             if rows
             else BGTLSPosterior.from_data(D, S, intercept=True)
         )
-        fc = post.fit_check(size=200 if rows else None)
+        try:
+            fc = post.fit_check()
+        except ValueError:  # no finite mode (about 1 % at reliability 0.3, N = 20): no check
+            continue
         assert fc.null == ("bootstrap" if n - 2 < F.BOOTSTRAP_BELOW else "chi2")
         p.append(fc.pvalue_lower)
     assert stats.kstest(p, "uniform").pvalue > ALPHA
 
 
-def _sphere_minimum(D, S):
-    """Global minimum of sum (d_i't)^2 / t'S_i t: a grid on the sphere, then a simplex in theta."""
-    a, b = np.meshgrid(np.linspace(0.0, np.pi, 91), np.linspace(0.0, 2 * np.pi, 180))
-    T = np.stack([np.sin(a) * np.cos(b), np.sin(a) * np.sin(b), np.cos(a)], -1).reshape(-1, 3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vals = np.sum((T @ D.T) ** 2 / np.einsum("ki,nij,kj->kn", T, S, T), axis=1)
-    best = np.inf
-    for k in np.argsort(np.where(np.isfinite(vals), vals, np.inf))[:5]:
-        if T[k, 2] == 0.0:
-            continue
-        r = optimize.minimize(lambda th: _direct_q(D, S, th), -T[k, :2] / T[k, 2],
-                              method="Nelder-Mead",
-                              options={"xatol": 1e-12, "fatol": 1e-13, "maxiter": 20000})
-        best = min(best, r.fun)
-    return best
-
-
-def test_rows_bootstrap_replicates_reach_the_global_minimum():
-    # At reliability 0.3, N = 20 the replicates' Q has several local minima: each
-    # replicate's statistic must be the global one (as the data's own MAP finds it), or
-    # nan where its flat-prior posterior has no finite mode (its fit check raises)
-    rng = np.random.default_rng(3)
-    D, rv = _line(20, 0.3, rng, rows=True)
-    post = BGTLSPosterior.from_data(D, row_var=rv, intercept=True)
-    d = F._ingredients(post)
-    q0, th0 = F._minimum(d)
-    t = np.append(th0, -1.0)
-    St = np.einsum("nij,j->ni", d.S, t)
-    Dhat = d.D - St * ((d.D @ t) / (St @ t))[:, None]
-    sd = np.sqrt(np.einsum("nii->ni", d.S))
-    Ds = Dhat[None] + sd[None] * np.random.default_rng(1).standard_normal((40,) + d.D.shape)
-    q = F._qmin_rows_batch(d.family, Ds, d.S, th0)
-    for k in range(40):
-        if np.isnan(q[k]):
-            with pytest.raises(ValueError, match="no finite mode"):
-                BGTLSPosterior.from_data(Ds[k][:, [0, 2]], row_var=rv, intercept=True).map()
-            continue
-        # never above an independent global search (which can miss a narrow minimum
-        # near a vertical line, so it bounds from above only); the single start from the
-        # data's MAP ends above it in 13 of these 40 replicates
-        assert q[k] <= _sphere_minimum(Ds[k], d.S) * (1 + 1e-6) + 1e-8, k
+def test_rows_bootstrap_is_the_common_sigma_bootstrap_of_the_scaled_rows():
+    # per-row covariances proportional to one matrix (Sigma_i = c_i Sigma): Q of the rows
+    # scaled by sqrt(w_i / mean w), w_i = 1 / t'Sigma_i t at the MAP, with the common
+    # covariance sum w_i Sigma_i / sum w_i is Q itself for every theta, so the per-row
+    # check must be the common-Sigma check of those rows (fitted independently here)
+    rng = np.random.default_rng(21)
+    n = 25
+    c = rng.uniform(0.3, 3.0, n)
+    rv = np.outer(c, [0.8, 1.3])
+    D = simulate_eiv([1.0, 0.5], n, row_var=rv, intercept=True, rng=rng)
+    rows = BGTLSPosterior.from_data(D, row_var=rv, intercept=True)
+    d = F._ingredients(rows)
+    t = np.append(rows.map(), -1.0)
+    w = 1.0 / np.einsum("i,nij,j->n", t, d.S, t)
+    Sb = np.einsum("n,nij->ij", w, d.S) / w.sum()
+    common = BGTLSPosterior.from_data(d.D * np.sqrt(w / w.mean())[:, None], Sb)
+    np.testing.assert_allclose(common.map(), rows.map(), rtol=1e-8)
+    a = rows.fit_check(null="bootstrap", rng=5)
+    b = common.fit_check(null="bootstrap", rng=5)
+    assert a.null == b.null == "bootstrap"
+    np.testing.assert_allclose(a.statistic, b.statistic, rtol=1e-8)
+    np.testing.assert_allclose([a.null_mean, a.null_dof, a.pvalue_lower],
+                               [b.null_mean, b.null_dof, b.pvalue_lower], rtol=1e-6)
 
 
 def test_btls_small_n_bootstrap_pvalues_uniform():
