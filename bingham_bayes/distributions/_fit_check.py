@@ -49,10 +49,14 @@ parametric bootstrap from the fitted model:
   variance match the replicates' (two-moment matching; smooth in the tails, where a
   plain bootstrap count cannot reach 1e-3 with a few hundred replicates).
 
-Limits (measured, ``benchmarks/bench_noise_model.py`` and the ``BGTLSPosterior.fit_check``
-docstring): with per-row covariances the fitted rows are used as they are (the spread
-correction of the common-``Sigma`` draw is not applied), and at reliability 0.3 with
-N = 20-50 neither null is calibrated there.
+Limits (measured, ``python benchmarks/bench_noise_model.py``, 1000 data sets per cell,
+and the ``BGTLSPosterior.fit_check`` docstring): at reliability 0.3 the bootstrap null is
+uniform at N = 20 and 50 for a common ``Sigma`` (KS p 0.15, 0.32) and at N = 20 for
+per-point variances (0.19); at N = 50 with per-point variances KS p 0.002, the tails
+right (1.8 % / 2.2 % beyond 0.025 / 0.975), where the chi-square law gives 0.06. The
+per-point null is only as good as the homoscedastic equivalent: for per-point
+variances that differ in shape from row to row by much more than the benchmark's
+independent factors 0.5-1.5 on x and y, its calibration is not measured.
 
 Both tails are reported (``pvalue`` is two-sided, :math:`2\min(P_{lo}, P_{hi})`): a
 small statistic means ``Sigma`` is too large (e.g. standard deviations given where

@@ -1009,13 +1009,14 @@ class BGTLSPosterior(AngularForm, ExactQuadrature):
         variances and an error-free column at N = 500 (reliability 0.5, 0.9; chi-square)
         and N = 10 (reliability 0.9; bootstrap), and the warning's false-alarm rate is
         0-0.003 (0.001 expected). Where the chi-square law fails (reliability 0.3, N = 20
-        and 50: KS p 1e-6) the bootstrap null is uniform (KS p 0.15, 0.32). Standard
-        deviations 0.2-0.3 given as variances (N = 50): flagged in 200 of 200 data sets;
-        the right variances in 1 of 200. Not calibrated: per-point variances at low
-        reliability and small N (reliability 0.3, N = 20 and 50, 300 data sets: KS p
-        below 1e-3 for the bootstrap at both N, below 1e-3 and 0.04 for chi-square; both
-        put too few p-values in the upper tail, 0.3 % above 0.975 where 2.5 % are
-        expected), where the p-value is only indicative.
+        and 50: KS p 1e-6 for a common ``Sigma``, 1e-9 at N = 20 for per-point
+        variances) the bootstrap null is uniform: KS p 0.15 and 0.32 (common), 0.19 at
+        N = 20 (per-point); at N = 50 with per-point variances KS p 0.002 with the tails
+        right (1.8 % and 2.2 % of p-values below 0.025 and above 0.975, 2.5 % expected),
+        a small misfit in the middle of the range (the per-point null is the
+        homoscedastic equivalent at the MAP's weights, exact only for covariances
+        proportional to one matrix). Standard deviations 0.2-0.3 given as variances
+        (N = 50): flagged in 200 of 200 data sets; the right variances in 0 of 200.
         """
         return _fit_check.fit_check(self, null=null, size=size, rng=rng)
 
