@@ -667,7 +667,7 @@ class UnknownScalePosterior(ExactQuadrature):
         by N = 50-2000 before the small-sample composition, which lifts the N = 50
         slopes at reliability 0.5 from 0.915, 0.927 to 0.938, 0.945 and at 0.3 from
         0.907, 0.905 to 0.932, 0.943 (intercept 0.978 at 0.5 and 0.983 at 0.3, median
-        |err| / sd 0.64 and 0.48: conservative, as its first-order interval already is
+        ``|err| / sd`` 0.64 and 0.48: conservative, as its first-order interval already is
         here; the map's run at commit e66fde9);
         ``NormalPriorTLSPosterior`` (weak prior, no composition) 0.935-0.968, and 0.917
         at reliability 0.3, N = 50. The interval of c covers 0.932-0.970 in every cell. The
