@@ -126,9 +126,16 @@ def ato_speed(l: ArrayLike, *, T_s: float, P: float = ATO_P) -> np.ndarray:  # n
     b, a = ato_coefficients(T_s, P=P)
     if x.size == 0:
         return x.copy()
-    zi = signal.lfilter_zi(b, a) * x[0]
-    y, _ = signal.lfilter(b, a, x, zi=zi)
-    return y
+    return _ato_filter(x, b, a)
+
+
+def _ato_filter(x: np.ndarray, b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Filter ``(b, a)`` along the last axis of ``x``, each row at rest at its first sample.
+
+    :func:`ato_speed` for one row; the validation band's noise replicates for many.
+    """
+    zi = signal.lfilter_zi(b, a) * x[..., :1]
+    return signal.lfilter(b, a, x, axis=-1, zi=zi)[0]
 
 
 def _as_theta(theta: ArrayLike) -> np.ndarray:
@@ -648,9 +655,7 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
     e = gen.standard_normal((R, nw, 5)) @ (V * np.sqrt(np.clip(w, 0.0, None))).T
     i_meas = base[:, None, :nw] + np.moveaxis(e[:, :, :2], 2, 0)
     ud, uq = record.u_d[None, :nw] + e[:, :, 2], record.u_q[None, :nw] + e[:, :, 3]
-    b, a = ato_coefficients(T, P=P)
-    lr = record.l[None, :nw] + e[:, :, 4]  # ato_speed of each replicate (at rest at l[0])
-    v, _ = signal.lfilter(b, a, lr, axis=1, zi=signal.lfilter_zi(b, a)[None, :] * lr[:, :1])
+    v = _ato_filter(record.l[None, :nw] + e[:, :, 4], *ato_coefficients(T, P=P))  # speeds
     hat = _simulate_batch(th, ud, uq, v, T_s=T, pole_pitch=pitch, i0=i_meas[:, :, 0])
     fl = np.mean(np.sum((i_meas[:, :, s] - hat[:, :, s]) ** 2, axis=0), axis=1)
     mu, sd = float(np.mean(fl)), float(np.std(fl, ddof=1)) * math.sqrt(W / n_s)
@@ -658,7 +663,7 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
     # the MAP's error: the derivative of the simulated currents, central differences
     # (step 1e-4 of each parameter: the truncation error is O(1e-8) relative, far below
     # what the band needs)
-    G = np.empty((2 * (n - int(skip)), 4))
+    G = np.empty((2 * n_s, 4))
     for j in range(4):
         h = 1e-4 * abs(th[j]) if th[j] != 0 else 1e-8
         up, dn = th.copy(), th.copy()
@@ -669,7 +674,7 @@ def validation_band(result, record: MeasurementRecord, *, skip: int = 0,
             G[:, j] = (sim(up)[:, s] - base[:, s]).ravel() / h
         else:
             G[:, j] = (sim(up)[:, s] - sim(dn)[:, s]).ravel() / (2 * h)
-    A = G.T @ G / (n - int(skip))
+    A = G.T @ G / n_s
     excess, bands = [], []
     for al in alpha:
         lo, hi = profile_intervals(result, 1.0 - al / 4.0)
