@@ -235,10 +235,9 @@ def acceptance(d: dict) -> dict:
         acc["pvalues_uniform_ks_p_min"] = min(c["ks_pvalue"] for c in d["pvalues"])
         acc["false_alarm_rate_max"] = max(c["warning_rate"] for c in d["pvalues"])
     if "nulls" in d:
-        for variant in sorted({c.get("variant", "BGTLS common") for c in d["nulls"]}):
+        for variant in sorted({c["variant"] for c in d["nulls"]}):
             acc[f"bootstrap_ks_p_min_where_chi2_is_not, {variant}"] = min(
-                c["ks_pvalue_bootstrap"] for c in d["nulls"]
-                if c.get("variant", "BGTLS common") == variant
+                c["ks_pvalue_bootstrap"] for c in d["nulls"] if c["variant"] == variant
             )
     if "mistake" in d:
         m = d["mistake"]
@@ -287,7 +286,7 @@ def table(d: dict) -> str:
         ]
         for c in d["nulls"]:
             lines.append(
-                f"| {c.get('variant', 'BGTLS common')} | {c['N']} | {c['reliability']} | "
+                f"| {c['variant']} | {c['N']} | {c['reliability']} | "
                 f"{c['ks_pvalue_chi2']:.2g} | "
                 f"{c['ks_pvalue_bootstrap']:.3f} | {c['frac_lower_below_0.025_chi2']:.3f} / "
                 f"{c['frac_upper_below_0.025_chi2']:.3f} | "
